@@ -1,0 +1,105 @@
+"""Turning a validated pipeline config into live components (world, vehicle, sensors,
+fusion, decision rule). Validation is pure; this is the step that constructs things."""
+
+from __future__ import annotations
+
+import zlib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from framework.blackboard import DropCounter
+from framework.config.pipeline import PipelineBase
+from framework.decisions import DecisionRule
+from framework.fusion.base import FusionStrategy
+from framework.grid import GridGeometry, OccupancyGrid
+from framework.registry import Registry
+from framework.sensor_models import RangeSensorModel
+from framework.sensors import LogicalSensor, SensorContext
+from framework.vehicles import Vehicle
+
+
+class AssemblyError(ValueError):
+    """A component could not be built; the message names the section and sensor."""
+
+
+@dataclass
+class Assembly:
+    config: PipelineBase
+    config_dir: Path
+    world: Any
+    vehicle: Vehicle
+    sensors: list[LogicalSensor]
+    models: dict[str, RangeSensorModel]
+    fusion: FusionStrategy
+    decision: DecisionRule
+    drops: DropCounter
+    geometry: GridGeometry
+
+
+def grid_geometry(config: PipelineBase) -> GridGeometry:
+    g = config.grid
+    return GridGeometry(g.resolution_m, g.width_cells, g.height_cells, *g.origin_m)
+
+
+def sensor_rng(seed: int, name: str) -> np.random.Generator:
+    """A generator per sensor, fixed by the run seed and the sensor's name (not its order)."""
+    return np.random.default_rng([seed, zlib.crc32(name.encode())])
+
+
+def assemble(config: PipelineBase, registry: Registry, config_path: Path) -> Assembly:
+    """Build every component of ``config``; raises :class:`AssemblyError` naming the part."""
+    config_dir = config_path.resolve().parent
+    world = None
+    if config.world is not None:
+        from framework.sim.world import load_world
+
+        world = load_world(config_dir / config.world)
+    vehicle = registry.vehicles.get(config.vehicle.kind)(config.vehicle)  # type: ignore[attr-defined]
+    geometry = grid_geometry(config)
+    sensors, models = _build_sensors(config, registry, world, vehicle, geometry, config_dir)
+    drops = DropCounter()
+    g = config.grid
+
+    def make_grid() -> OccupancyGrid:
+        return OccupancyGrid(geometry, g.prior, g.clamp[0], g.clamp[1])
+
+    fusion_cls = registry.fusion.get(config.fusion.kind)  # type: ignore[attr-defined]
+    fusion = fusion_cls(config.fusion, make_grid, models, drops)
+    decision = registry.decisions.get(config.decision.kind).from_config(config.decision)  # type: ignore[attr-defined]
+    return Assembly(
+        config, config_dir, world, vehicle, sensors, models, fusion, decision, drops, geometry
+    )
+
+
+def _build_sensors(
+    config: PipelineBase,
+    registry: Registry,
+    world: Any,
+    vehicle: Vehicle,
+    geometry: GridGeometry,
+    config_dir: Path,
+) -> tuple[list[LogicalSensor], dict[str, RangeSensorModel]]:
+    sensors: list[LogicalSensor] = []
+    models: dict[str, RangeSensorModel] = {}
+    for i, scfg in enumerate(config.sensors):  # type: ignore[attr-defined]
+        context = SensorContext(
+            world=world,
+            true_pose=vehicle.true_pose,
+            rng=sensor_rng(config.run.seed, scfg.name),
+            grid_resolution_m=geometry.resolution_m,
+            config_dir=config_dir,
+        )
+        try:
+            sensor = registry.sensors.get(scfg.kind)(scfg, context)
+        except (ValueError, OSError) as exc:
+            for s in sensors:
+                s.close()
+            raise AssemblyError(f"sensors.{i} ({scfg.name!r}, kind {scfg.kind!r}): {exc}") from exc
+        sensors.append(sensor)
+        model = sensor.sensor_model()
+        if model is not None:
+            models[sensor.name] = model
+    return sensors, models

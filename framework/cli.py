@@ -1,0 +1,112 @@
+"""The ``gridfuse`` command line: ``run``, ``validate`` and ``plugins``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from framework.plugin_manager import Plugins, load_plugins
+
+
+def _load(strict: bool) -> Plugins:
+    plugins = load_plugins(strict=strict)
+    for failure in plugins.failures:
+        print(f"gridfuse: warning: {failure}", file=sys.stderr)
+    return plugins
+
+
+def _read_config(path: str, plugins: Plugins):  # type: ignore[no-untyped-def]
+    from framework.config.errors import ConfigError
+    from framework.config.pipeline import load_pipeline
+
+    try:
+        return load_pipeline(path, plugins.registry)
+    except ConfigError as exc:
+        print(str(exc), file=sys.stderr)
+        return None
+
+
+def cmd_validate(args: argparse.Namespace) -> int:
+    config = _read_config(args.pipeline, _load(args.strict_plugins))
+    if config is None:
+        return 2
+    print(f"{args.pipeline}: ok (pipeline {config.name!r}, {len(config.sensors)} sensors)")
+    return 0
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from framework.assembly import AssemblyError, assemble
+    from framework.outputs import write_pngs
+    from framework.recording import Recorder
+    from framework.runner import run_pipeline
+
+    plugins = _load(args.strict_plugins)
+    config = _read_config(args.pipeline, plugins)
+    if config is None:
+        return 2
+    try:
+        asm = assemble(config, plugins.registry, Path(args.pipeline))
+    except (AssemblyError, OSError, ValueError) as exc:
+        print(f"{args.pipeline}: {exc}", file=sys.stderr)
+        return 2
+    rrd = None if args.no_record else Path(args.rrd or Path("runs") / f"{config.name}.rrd")
+    recorder = Recorder(f"gridfuse/{config.name}", path=rrd, spawn=args.spawn)
+    try:
+        summary = run_pipeline(asm, recorder, progress=sys.stderr)
+    finally:
+        recorder.close()
+    print(summary.format())
+    if rrd is not None:
+        print(f"recording        {rrd}  (open with: rerun {rrd})")
+    if args.json:
+        summary.write_json(args.json)
+    if args.png:
+        for p in write_pngs(asm, Path(args.png)):
+            print(f"png              {p}")
+    return 0
+
+
+def cmd_plugins(args: argparse.Namespace) -> int:
+    plugins = _load(args.strict_plugins)
+    provided = plugins.registry.provided_by()
+    for name in sorted(plugins.names()):
+        kinds = provided.get(name, {})
+        desc = "; ".join(f"{cat}: {', '.join(ks)}" for cat, ks in sorted(kinds.items()))
+        print(f"{name:<12} {desc or '(no kinds)'}")
+    for failure in plugins.failures:
+        print(f"{failure.name:<12} FAILED: {failure.error}")
+    return 1 if plugins.failures and args.strict_plugins else 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="gridfuse", description=__doc__)
+    parser.add_argument(
+        "--strict-plugins", action="store_true", help="fail if any plugin fails to load"
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+    run = sub.add_parser("run", help="run a pipeline and print its summary")
+    run.add_argument("pipeline", help="pipeline YAML file")
+    out = run.add_mutually_exclusive_group()
+    out.add_argument("--rrd", help="recording path (default runs/<pipeline name>.rrd)")
+    out.add_argument("--no-record", action="store_true", help="write no recording")
+    run.add_argument("--spawn", action="store_true", help="also open the rerun viewer")
+    run.add_argument("--png", metavar="DIR", help="write the final maps as PNG files")
+    run.add_argument("--json", metavar="PATH", help="write the summary as JSON")
+    run.set_defaults(func=cmd_run)
+    val = sub.add_parser("validate", help="check a pipeline file; constructs nothing")
+    val.add_argument("pipeline")
+    val.set_defaults(func=cmd_validate)
+    plug = sub.add_parser("plugins", help="list the plugins found and the kinds they provide")
+    plug.set_defaults(func=cmd_plugins)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    return int(args.func(args))
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

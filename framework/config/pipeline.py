@@ -1,0 +1,137 @@
+"""The pipeline YAML model. Sections whose type is pluggable (``vehicle``, ``sensors``,
+``fusion``, ``decision``) are discriminated unions on ``kind`` built from the registry after
+the plugins load, so an unknown kind is reported with the valid choices."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, create_model, model_validator
+
+from framework.registry import Registry
+
+STRICT = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+
+class GridConfig(BaseModel):
+    model_config = STRICT
+    resolution_m: float = Field(0.1, gt=0, description="Cell side D in metres (3.4.5: 0.1).")
+    width_cells: int = Field(250, gt=0, le=20000, description="Cells along world x.")
+    height_cells: int = Field(200, gt=0, le=20000, description="Cells along world y.")
+    origin_m: tuple[float, float] = Field(
+        (0.0, 0.0), description="World position of the lower-left corner of cell (0, 0), m."
+    )
+    prior: float = Field(0.5, gt=0, lt=1, description="Initial P(occ) of every cell (3.3.2).")
+    clamp: tuple[float, float] = Field(
+        (0.001, 0.999), description="P(occ) limits no cell may pass (no cell becomes certain)."
+    )
+
+    @model_validator(mode="after")
+    def _clamp_around_prior(self) -> GridConfig:
+        lo, hi = self.clamp
+        if not 0 < lo < self.prior < hi < 1:
+            raise ValueError(f"need 0 < clamp[0] < prior < clamp[1] < 1, got {lo}, {self.prior}, {hi}")
+        return self
+
+
+class RunConfig(BaseModel):
+    model_config = STRICT
+    duration_s: float = Field(gt=0, description="Simulated time to run, seconds: [0, duration).")
+    clock: Literal["simulated", "wall"] = Field(
+        "simulated", description="simulated: as fast as possible; wall: paced to real time."
+    )
+    seed: int = Field(0, ge=0, description="Seed of every random generator in the run.")
+    latency_s: float = Field(
+        0.0, ge=0, description="Reorder window of the blackboard: observations are held this "
+        "long so late arrivals can be put back in stamp order.",
+    )
+    max_buffer: int = Field(10_000, gt=0, description="Bound of each blackboard topic buffer.")
+    pose_hold_s: float = Field(
+        0.0, ge=0, description="How far past the last pose sample a stamp may be registered."
+    )
+
+
+class RecordingConfig(BaseModel):
+    model_config = STRICT
+    maps_every_n_steps: int = Field(1, gt=0, description="Log the maps every N steps (+ last).")
+    beams: bool = Field(True, description="Log every beam and its pdf window.")
+    raw: bool = Field(True, description="Log the raw readings.")
+
+
+class SnapshotConfig(BaseModel):
+    model_config = STRICT
+    label: str = Field(description="Name in the summary, e.g. '2 turns'.")
+    at_s: float = Field(gt=0, description="Evaluated on everything stamped before this time, s.")
+
+
+class RadialProfileConfig(BaseModel):
+    model_config = STRICT
+    center_m: tuple[float, float] = Field((0.0, 0.0), description="Ring centre, metres.")
+    ring_width_m: float = Field(0.1, gt=0, description="Width of each ring, metres.")
+    max_radius_m: float = Field(2.0, gt=0, description="Outer radius of the last ring, metres.")
+    snapshots: list[SnapshotConfig] = Field(
+        default_factory=list, description="Times at which to take the profile (end always)."
+    )
+
+
+class ReportConfig(BaseModel):
+    model_config = STRICT
+    radial_profile: RadialProfileConfig | None = Field(
+        None, description="Mean P(occ) in rings around a point (fig. 3.34)."
+    )
+
+
+class PipelineBase(BaseModel):
+    model_config = STRICT
+    name: str = Field(pattern=r"^[A-Za-z0-9_.-]+$", description="Run name: runs/<name>.rrd.")
+    description: str = Field("", description="What this pipeline shows.")
+    world: str | None = Field(None, description="World YAML, relative to this file's folder.")
+    grid: GridConfig = Field(default_factory=GridConfig, description="The global map's lattice.")
+    run: RunConfig = Field(description="Clock, duration, seed.")
+    recording: RecordingConfig = Field(default_factory=RecordingConfig, description="rerun.")
+    report: ReportConfig = Field(default_factory=ReportConfig, description="Summary metrics.")
+
+    @model_validator(mode="after")
+    def _unique_sensor_names(self) -> PipelineBase:
+        names = [s.name for s in getattr(self, "sensors", [])]
+        dupes = sorted({n for n in names if names.count(n) > 1})
+        if dupes:
+            raise ValueError(f"sensor names must be unique; repeated: {', '.join(dupes)}")
+        return self
+
+
+def pipeline_model(registry: Registry) -> type[PipelineBase]:
+    """The concrete pipeline model for the kinds this registry holds."""
+    return create_model(  # type: ignore[no-any-return, call-overload]
+        "PipelineConfig",
+        __base__=PipelineBase,
+        vehicle=(
+            registry.vehicles.config_union(),
+            Field(default_factory=_default_vehicle(registry), description="Simulated vehicle."),
+        ),
+        sensors=(
+            list[registry.sensors.config_union()],  # type: ignore[misc]
+            Field(min_length=1, description="Logical sensors, each with a unique name."),
+        ),
+        fusion=(registry.fusion.config_union(), Field(description="Fusion strategy.")),
+        decision=(
+            registry.decisions.config_union(),
+            Field(default_factory=_default_decision(registry), description="Decision rule."),
+        ),
+    )
+
+
+def _default_vehicle(registry: Registry) -> Any:
+    return lambda: registry.vehicles.get("static").Config(kind="static")
+
+
+def _default_decision(registry: Registry) -> Any:
+    return lambda: registry.decisions.get("map").Config(kind="map")
+
+
+def load_pipeline(path: str | Path, registry: Registry) -> PipelineBase:
+    """Read and validate a pipeline file; raises ``ConfigError`` with FILE:LINE:COL issues."""
+    from framework.config.loader import load
+
+    return load(pipeline_model(registry), path)  # type: ignore[return-value]

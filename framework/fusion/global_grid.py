@@ -1,0 +1,70 @@
+"""``global_grid`` (fig. 3.8, 3.4.5): every sensor view updates one world-frame grid directly,
+registered by the vehicle pose at the view's stamp."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+from pydantic import Field
+
+from framework.beam_update import BeamBatch, apply_beams
+from framework.fusion.base import FusionConfig, FusionStep, FusionStrategy
+from framework.geometry import Pose2D
+from framework.grid import OccupancyGrid
+from framework.observations import RangeObservation
+
+
+class GlobalGridConfig(FusionConfig):
+    kind: Literal["global_grid"] = Field(description="One shared global map (fig. 3.8).")
+
+
+def register_view(obs: RangeObservation, pose: Pose2D) -> tuple[np.ndarray, np.ndarray]:
+    """Beam origins (m) and headings (rad) of a sensor view in the world frame."""
+    origins = pose.transform_points(obs.origins_m)
+    angles = np.asarray(obs.angles_rad, dtype=np.float64) + pose.theta
+    return origins, angles
+
+
+class GlobalGridFusion(FusionStrategy):
+    """The thesis's own strategy: the only map is the global one (3.3.3 c)."""
+
+    kind = "global_grid"
+    Config = GlobalGridConfig
+
+    def __init__(self, *args, **kwargs) -> None:  # type: ignore[no-untyped-def]
+        super().__init__(*args, **kwargs)
+        self._global = self.make_grid()
+
+    def integrate(self, obs: RangeObservation, pose: Pose2D) -> FusionStep:
+        model = self.models.get(obs.source)
+        if model is None:
+            self.drops.add(obs.source, "no_sensor_model", obs.n_beams)
+            return FusionStep(0, 0)
+        valid = np.asarray(obs.valid, dtype=bool)
+        if not valid.all():
+            self.drops.add(obs.source, "no_return", int((~valid).sum()))
+        origins, angles = register_view(obs, pose)
+        if not valid.any():
+            return FusionStep(0, 0, origins, angles)
+        win = model.windows(np.asarray(obs.ranges_m)[valid])
+        batch = BeamBatch(
+            origins_m=origins[valid],
+            angles_rad=angles[valid],
+            window_start_m=win.window_start_m,
+            masses=win.masses,
+            n_bins=win.n_bins,
+            bin_width_m=win.bin_width_m,
+        )
+        cfg = self.config
+        updates = apply_beams(
+            self._global,
+            batch,
+            rasterizer=cfg.rasterizer,
+            rule=cfg.rule,
+            free_probability=cfg.free_p(),
+        )
+        return FusionStep(int(valid.sum()), updates, origins, angles)
+
+    def maps(self) -> dict[str, OccupancyGrid]:
+        return {"global": self._global}

@@ -1,0 +1,242 @@
+"""The vehicle's pose track: poses at any stamp, interpolated (thesis 2.1.2 item 2).
+
+Observations are made commensurate before fusion by registering each one with the vehicle
+pose *at its stamp*, never "the latest pose". The track keeps a bounded, strictly increasing
+sequence of pose samples and interpolates between them: linear in x and y, the heading along
+the shorter arc (:func:`framework.geometry.interpolate_pose`); exact at the samples.
+
+Policy:
+
+- ``add`` accepts only stamps strictly after the last sample. A repeated stamp is rejected as
+  ``duplicate``, an older one as ``out_of_order``; both are counted in :attr:`PoseTrack.rejected`
+  (and in the shared :class:`~framework.blackboard.DropCounter` when one is given).
+- When ``max_samples`` are held the oldest sample is dropped, counted in ``evicted``.
+- A stamp outside ``[first, last]`` has no pose (:class:`PoseUnavailable`), except within
+  ``max_extrapolation_ns`` of either end, where the end pose is *held* (not extrapolated):
+  a static vehicle posts its pose at a lower rate than the sensors sample. With one sample,
+  only its stamp (plus that tolerance) is covered.
+
+Storage is a pair of numpy arrays used as a sliding window (amortised O(1) ``add``); lookups
+are binary searches (``np.searchsorted``), O(log n); ``at_many`` is vectorised.
+"""
+
+from __future__ import annotations
+
+import math
+import operator
+
+import numpy as np
+
+from framework.blackboard import DropCounter
+from framework.geometry import Pose2D, interpolate_pose
+
+_INITIAL_CAPACITY = 1024
+
+
+class PoseUnavailable(LookupError):
+    """No pose at ``stamp_ns``; ``interval`` is the covered ``(first, last)`` (None: empty)."""
+
+    def __init__(self, stamp_ns: int, interval: tuple[int, int] | None, hold_ns: int = 0) -> None:
+        self.stamp_ns = stamp_ns
+        self.interval = interval
+        if interval is None:
+            msg = f"no pose at stamp {stamp_ns} ns: the pose track is empty"
+        else:
+            msg = (
+                f"no pose at stamp {stamp_ns} ns: the pose track covers "
+                f"[{interval[0]}, {interval[1]}] ns (max_extrapolation_ns={hold_ns})"
+            )
+        super().__init__(msg)
+
+
+class PoseTrack:
+    """Bounded, append-only pose samples in stamp order, interpolated at any covered stamp.
+
+    ``max_samples``: samples kept (oldest dropped first). ``max_extrapolation_ns``: how far
+    before the first / after the last sample the end pose is held. ``drops`` and ``source``:
+    where rejected samples are also reported, under ``source``.
+    """
+
+    def __init__(
+        self,
+        max_samples: int = 100_000,
+        *,
+        max_extrapolation_ns: int = 0,
+        drops: DropCounter | None = None,
+        source: str = "pose_track",
+    ) -> None:
+        if max_samples < 1:
+            raise ValueError(f"max_samples must be >= 1, got {max_samples}")
+        if max_extrapolation_ns < 0:
+            raise ValueError(f"max_extrapolation_ns must be >= 0, got {max_extrapolation_ns}")
+        self.max_samples = int(max_samples)
+        self.max_extrapolation_ns = int(max_extrapolation_ns)
+        self.drops = drops
+        self.source = source
+        self.rejected: dict[str, int] = {"duplicate": 0, "out_of_order": 0}
+        self.evicted = 0
+        cap = min(self.max_samples, _INITIAL_CAPACITY)
+        self._t = np.empty(cap, dtype=np.int64)
+        self._p = np.empty((cap, 3), dtype=np.float64)
+        self._cov: np.ndarray | None = None  # (cap, 3, 3), allocated on the first covariance
+        self._has_cov = np.zeros(cap, dtype=bool)
+        self._lo = 0
+        self._hi = 0
+        self._last: int | None = None  # Python int copy of the last stamp, for the hot path
+
+    # -- adding ---------------------------------------------------------------------------
+
+    def add(self, stamp_ns: int, pose: Pose2D, covariance: np.ndarray | None = None) -> bool:
+        """Append a sample; ``False`` (counted) when ``stamp_ns`` is not after the last one."""
+        stamp = operator.index(stamp_ns)
+        x, y, th = float(pose.x), float(pose.y), float(pose.theta)
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(th)):
+            raise ValueError(f"pose at stamp {stamp} ns is not finite: {pose}")
+        cov = None
+        if covariance is not None:
+            cov = np.asarray(covariance, dtype=np.float64)
+            if cov.shape != (3, 3) or not np.all(np.isfinite(cov)):
+                raise ValueError(f"covariance must be a finite 3x3 array, got shape {cov.shape}")
+        if self._last is not None and stamp <= self._last:
+            reason = "duplicate" if stamp == self._last else "out_of_order"
+            self.rejected[reason] += 1
+            if self.drops is not None:
+                self.drops.add(self.source, reason)
+            return False
+        if len(self) == self.max_samples:
+            self._lo += 1
+            self.evicted += 1
+        if self._hi == self._t.shape[0]:
+            self._make_room()
+        i = self._hi
+        self._t[i] = stamp
+        self._p[i] = (x, y, th)
+        self._has_cov[i] = cov is not None
+        if cov is not None:
+            if self._cov is None:
+                self._cov = np.zeros((self._t.shape[0], 3, 3), dtype=np.float64)
+            self._cov[i] = cov
+        self._hi += 1
+        self._last = stamp
+        return True
+
+    def _make_room(self) -> None:
+        """Compact the live window to the front, or grow (at most to 2 * max_samples)."""
+        n = len(self)
+        cap = self._t.shape[0]
+        new_cap = cap if n <= cap // 2 else min(2 * cap, 2 * self.max_samples)
+        live = slice(self._lo, self._hi)
+
+        def moved(a: np.ndarray) -> np.ndarray:
+            out = np.zeros((new_cap, *a.shape[1:]), dtype=a.dtype) if new_cap != cap else a
+            out[:n] = a[live].copy()
+            return out
+
+        self._t = moved(self._t)
+        self._p = moved(self._p)
+        self._has_cov = moved(self._has_cov)
+        if self._cov is not None:
+            self._cov = moved(self._cov)
+        self._lo, self._hi = 0, n
+
+    # -- coverage -------------------------------------------------------------------------
+
+    def __len__(self) -> int:
+        return self._hi - self._lo
+
+    @property
+    def first_stamp(self) -> int | None:
+        return int(self._t[self._lo]) if len(self) else None
+
+    @property
+    def last_stamp(self) -> int | None:
+        return self._last
+
+    @property
+    def interval(self) -> tuple[int, int] | None:
+        """``(first_stamp, last_stamp)`` in ns, or ``None`` when empty (tolerance excluded)."""
+        return (int(self._t[self._lo]), int(self._t[self._hi - 1])) if len(self) else None
+
+    def covers(self, stamp_ns: int) -> bool:
+        """Whether :meth:`at` gives a pose at ``stamp_ns`` (the hold tolerance included)."""
+        iv = self.interval
+        if iv is None:
+            return False
+        s, h = operator.index(stamp_ns), self.max_extrapolation_ns
+        return iv[0] - h <= s <= iv[1] + h
+
+    # -- lookups --------------------------------------------------------------------------
+
+    def _locate(self, stamp: int) -> tuple[int, int, float]:
+        """Absolute indices ``(a, b)`` and weight ``w`` of ``stamp``; ``a == b``: exact or held."""
+        if not self.covers(stamp):
+            raise PoseUnavailable(stamp, self.interval, self.max_extrapolation_ns)
+        t = self._t[self._lo : self._hi]
+        k = int(np.searchsorted(t, stamp, side="left"))
+        if k < len(t) and int(t[k]) == stamp:
+            return self._lo + k, self._lo + k, 0.0
+        if k == 0:
+            return self._lo, self._lo, 0.0
+        if k == len(t):
+            return self._hi - 1, self._hi - 1, 0.0
+        ta, tb = int(t[k - 1]), int(t[k])
+        return self._lo + k - 1, self._lo + k, (stamp - ta) / (tb - ta)
+
+    def _pose(self, i: int) -> Pose2D:
+        x, y, th = self._p[i].tolist()
+        return Pose2D(x, y, th)
+
+    def at(self, stamp_ns: int) -> Pose2D:
+        """The pose at ``stamp_ns``, interpolated; raises :class:`PoseUnavailable` if uncovered."""
+        a, b, w = self._locate(operator.index(stamp_ns))
+        if a == b:
+            return self._pose(a)
+        return interpolate_pose(self._pose(a), self._pose(b), w)
+
+    def covariance_at(self, stamp_ns: int) -> np.ndarray | None:
+        """The 3x3 covariance at ``stamp_ns``, linearly interpolated; None if a sample has none."""
+        a, b, w = self._locate(operator.index(stamp_ns))
+        if self._cov is None or not (self._has_cov[a] and self._has_cov[b]):
+            return None
+        if a == b:
+            return self._cov[a].copy()
+        return (1.0 - w) * self._cov[a] + w * self._cov[b]
+
+    def at_many(self, stamps_ns: np.ndarray) -> np.ndarray:
+        """Poses ``(n, 3)`` (x m, y m, theta rad) at integer ``stamps_ns`` (n,), vectorised.
+
+        Same values as :meth:`at`; raises :class:`PoseUnavailable` naming the first uncovered stamp.
+        """
+        s = np.asarray(stamps_ns)
+        if s.size and not np.issubdtype(s.dtype, np.integer):
+            raise TypeError(f"stamps must be integer nanoseconds, got dtype {s.dtype}")
+        s = s.astype(np.int64).reshape(-1)
+        if s.size == 0:
+            return np.empty((0, 3), dtype=np.float64)
+        iv, h = self.interval, self.max_extrapolation_ns
+        bad = np.ones(s.shape, bool) if iv is None else (s < iv[0] - h) | (s > iv[1] + h)
+        if bad.any():
+            raise PoseUnavailable(int(s[np.argmax(bad)]), iv, h)
+        t, p = self._t[self._lo : self._hi], self._p[self._lo : self._hi]
+        n = len(t)
+        k = np.searchsorted(t, s, side="left")
+        exact = (k < n) & (t[np.minimum(k, n - 1)] == s)
+        a = np.clip(k - 1, 0, n - 1)
+        b = np.clip(k, 0, n - 1)
+        hold = exact | (k == 0) | (k == n)
+        b_end = np.where(k == 0, 0, n - 1)
+        idx_hold = np.where(exact, np.minimum(k, n - 1), b_end)
+        span = (t[b] - t[a]).astype(np.float64)
+        w = np.where(hold, 0.0, (s - t[a]).astype(np.float64) / np.where(hold, 1.0, span))
+        pa, pb = p[a], p[b]
+        out = np.empty((s.size, 3), dtype=np.float64)
+        out[:, :2] = pa[:, :2] + w[:, None] * (pb[:, :2] - pa[:, :2])
+        dth = _wrap(pb[:, 2] - pa[:, 2])
+        out[:, 2] = _wrap(pa[:, 2] + w * dth)
+        out[hold] = p[idx_hold[hold]]
+        return out
+
+
+def _wrap(a: np.ndarray) -> np.ndarray:
+    """Vectorised :func:`framework.geometry.wrap_angle`: radians to ``[-pi, pi)``."""
+    return (a + np.pi) % (2.0 * np.pi) - np.pi

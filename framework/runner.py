@@ -1,0 +1,244 @@
+"""The run loop: sensors scheduled by their period on a clock, observations through the
+blackboard in stamp order, registered by the pose at their own stamp, fused, decided and
+recorded. See :func:`run_pipeline`."""
+
+from __future__ import annotations
+
+import heapq
+import sys
+import time
+from dataclasses import dataclass, field
+from typing import TextIO
+
+import numpy as np
+
+from framework.assembly import Assembly
+from framework.beam_update import rasterize_beam
+from framework.blackboard import Blackboard, DropReason
+from framework.clock import SimulatedClock, WallClock
+from framework.metrics import RadialProfile, radial_profile
+from framework.observations import (
+    PoseObservation,
+    RangeObservation,
+    RawReading,
+    seconds_to_ns,
+)
+from framework.pose_track import PoseTrack, PoseUnavailable
+from framework.recording import Recorder
+from framework.sensors import TOPIC_POSE, TOPIC_RANGE, TOPIC_RAW, LogicalSensor
+from framework.summary import RunSummary
+
+
+@dataclass
+class _Counters:
+    observations: dict[str, dict[str, int]] = field(default_factory=dict)
+    beams: int = 0
+    cell_updates: int = 0
+    steps: int = 0
+    recorded_steps: int = 0
+
+    def seen(self, topic: str, source: str) -> None:
+        by_topic = self.observations.setdefault(source, {})
+        by_topic[topic] = by_topic.get(topic, 0) + 1
+
+
+class Runner:
+    """Runs an :class:`Assembly` once. Build it, call :meth:`run`, read the summary."""
+
+    def __init__(self, asm: Assembly, recorder: Recorder, progress: TextIO | None = None) -> None:
+        self.asm = asm
+        self.rec = recorder
+        self.progress = progress
+        run = asm.config.run
+        self.duration_ns = seconds_to_ns(run.duration_s)
+        self.clock = SimulatedClock() if run.clock == "simulated" else WallClock()
+        self.board = Blackboard(
+            latency_ns=seconds_to_ns(run.latency_s), max_buffer=run.max_buffer, drops=asm.drops
+        )
+        for topic in self._topics():
+            self.board.add_topic(topic)
+        self.poses = PoseTrack(
+            max_extrapolation_ns=seconds_to_ns(run.pose_hold_s), drops=asm.drops
+        )
+        self.counters = _Counters()
+        self.profiles: dict[str, RadialProfile] = {}
+        report = asm.config.report.radial_profile
+        self._snapshots = sorted(
+            ((seconds_to_ns(s.at_s), s.label) for s in (report.snapshots if report else [])),
+        )
+        self._consumers: dict[str, list[LogicalSensor]] = {}
+        for s in asm.sensors:
+            for topic in s.consumes:
+                self._consumers.setdefault(topic, []).append(s)
+
+    def _topics(self) -> set[str]:
+        topics = {TOPIC_RANGE, TOPIC_POSE, TOPIC_RAW}
+        for s in self.asm.sensors:
+            topics.update(s.posts, s.consumes)
+        return topics
+
+    # -- the loop ---------------------------------------------------------------------------
+    def run(self) -> RunSummary:
+        """Run from 0 to ``run.duration_s`` and return the summary."""
+        t0 = time.perf_counter()
+        self._log_static()
+        schedule = self._initial_schedule()
+        last_progress = t0
+        while schedule and schedule[0][0] < self.duration_ns:
+            stamp = schedule[0][0]
+            self._take_snapshots_before(stamp)
+            self.clock.advance_to(stamp)
+            self.asm.vehicle.advance_to(stamp)
+            while schedule and schedule[0][0] == stamp:
+                _, order, sensor = heapq.heappop(schedule)
+                self._post_all(sensor.poll(stamp))
+                heapq.heappush(schedule, (stamp + sensor.period_ns, order, sensor))  # type: ignore[operator]
+            self._deliver(self.board.release(self._watermark(stamp)))
+            self.counters.steps += 1
+            if self.counters.steps % self.asm.config.recording.maps_every_n_steps == 0:
+                self._record_maps(stamp)
+            if self.progress is not None and time.perf_counter() - last_progress > 0.5:
+                last_progress = time.perf_counter()
+                self._print_progress(stamp, last_progress - t0)
+        return self._finish(t0)
+
+    def _initial_schedule(self) -> list[tuple[int, int, LogicalSensor]]:
+        sched = [
+            (s.phase_ns, i, s) for i, s in enumerate(self.asm.sensors) if s.period_ns is not None
+        ]
+        heapq.heapify(sched)
+        return sched
+
+    def _watermark(self, now_ns: int) -> int:
+        mark = now_ns - self.board.latency_ns
+        last_pose = self.poses.last_stamp
+        if last_pose is None:
+            return -1
+        return min(mark, last_pose + self.poses.max_extrapolation_ns)
+
+    def _post_all(self, postings: list[tuple[str, object]]) -> None:
+        for topic, obs in postings:
+            if self.board.post(topic, obs) and topic == TOPIC_POSE:  # type: ignore[arg-type]
+                assert isinstance(obs, PoseObservation)
+                self.poses.add(obs.stamp_ns, obs.pose, obs.covariance)
+
+    def _deliver(self, released: list[tuple[str, object]]) -> None:
+        while released:
+            for topic, obs in released:
+                self.counters.seen(topic, obs.source)  # type: ignore[attr-defined]
+                self.rec.set_time(obs.stamp_ns)  # type: ignore[attr-defined]
+                if topic == TOPIC_RANGE and isinstance(obs, RangeObservation):
+                    self._fuse(obs)
+                elif topic == TOPIC_RAW and isinstance(obs, RawReading):
+                    if self.asm.config.recording.raw:
+                        self.rec.log_raw(obs.source, obs.values)
+                elif topic == TOPIC_POSE and isinstance(obs, PoseObservation):
+                    self.rec.log_vehicle_pose(obs.pose, self.asm.vehicle.footprint_m)
+                for consumer in self._consumers.get(topic, []):
+                    self._post_all(consumer.consume(topic, obs))  # type: ignore[arg-type]
+            # observations posted by consumers are released in the same step
+            released = self.board.release(self._watermark(self.clock.now_ns))
+
+    def _fuse(self, obs: RangeObservation) -> None:
+        try:
+            pose = self.poses.at(obs.stamp_ns)
+        except PoseUnavailable:
+            self.asm.drops.add(obs.source, DropReason.NO_POSE.value, max(obs.n_beams, 1))
+            return
+        step = self.asm.fusion.integrate(obs, pose)
+        self.counters.beams += step.beams
+        self.counters.cell_updates += step.cell_updates
+        if self.asm.config.recording.beams and self.rec.enabled and step.beams:
+            self._record_view(obs, step.origins_world, step.angles_world)
+
+    def _record_view(self, obs: RangeObservation, origins: np.ndarray, angles: np.ndarray) -> None:
+        self.rec.log_sensor_view(obs.source, origins, angles, obs.ranges_m, obs.valid)
+        model = self.asm.models.get(obs.source)
+        if model is None:
+            return
+        geo, valid = self.asm.geometry, np.asarray(obs.valid, dtype=bool)
+        win = model.windows(np.asarray(obs.ranges_m)[valid])
+        cells, masses = [], []
+        for k, (o, a) in enumerate(zip(origins[valid], angles[valid], strict=True)):
+            c, m = rasterize_beam(
+                geo, o, a, win.window_start_m[k], win.masses[k, : win.n_bins[k]],
+                win.bin_width_m, self.asm.config.fusion.rasterizer,
+            )
+            cells.append(c)
+            masses.append(m)
+        if cells:
+            self.rec.log_beam_windows(
+                obs.source, geo.cell_to_world(np.concatenate(cells)), np.concatenate(masses),
+                geo.resolution_m,
+            )
+
+    # -- snapshots, recording, end of run -----------------------------------------------------
+    def _take_snapshots_before(self, stamp_ns: int) -> None:
+        while self._snapshots and self._snapshots[0][0] <= stamp_ns:
+            _, label = self._snapshots.pop(0)
+            self._profile(label)
+
+    def _profile(self, label: str) -> None:
+        cfg = self.asm.config.report.radial_profile
+        if cfg is not None:
+            self.profiles[label] = radial_profile(
+                self.asm.fusion.global_map, cfg.center_m, cfg.ring_width_m, cfg.max_radius_m
+            )
+
+    def _record_maps(self, stamp_ns: int) -> None:
+        if not self.rec.enabled:
+            return
+        self.rec.set_time(stamp_ns)
+        self.rec.set_step(self.counters.steps)
+        for name, grid in self.asm.fusion.maps().items():
+            self.rec.log_map(name, grid)
+        labels = self.asm.decision.decide(self.asm.fusion.global_map)
+        self.rec.log_decision("global", labels, self.asm.geometry)
+        self.counters.recorded_steps += 1
+
+    def _log_static(self) -> None:
+        if not self.rec.enabled:
+            return
+        world = self.asm.world
+        if world is not None:
+            from framework.sim.ground_truth import ground_truth_raster
+
+            self.rec.log_world(world.outlines(), ground_truth_raster(world, self.asm.geometry),
+                               self.asm.geometry)
+        for s in self.asm.sensors:
+            mount = s.mounting()
+            if mount is not None:
+                self.rec.log_sensor_mounting(s.name, *mount)
+        self.rec.send_blueprint()
+
+    def _finish(self, t0: float) -> RunSummary:
+        end = self.duration_ns
+        self._take_snapshots_before(end)
+        self.clock.now_ns = max(self.clock.now_ns, end - 1)
+        self._deliver(self.board.flush())
+        self._profile("end")
+        if self.counters.steps % self.asm.config.recording.maps_every_n_steps != 0 or (
+            self.counters.recorded_steps == 0
+        ):
+            self._record_maps(self.clock.now_ns)
+        for s in self.asm.sensors:
+            s.close()
+        wall_s = time.perf_counter() - t0
+        if self.progress is not None and wall_s > 2.0:
+            self.progress.write("\n")
+        return RunSummary.build(self, wall_s)
+
+    def _print_progress(self, stamp_ns: int, elapsed_s: float) -> None:
+        if elapsed_s < 2.0:
+            return
+        frac = min(1.0, stamp_ns / max(self.duration_ns, 1))
+        bar = "#" * int(30 * frac)
+        assert self.progress is not None
+        self.progress.write(f"\r[{bar:<30}] {100 * frac:5.1f}%  sim {stamp_ns * 1e-9:8.2f} s  "
+                            f"wall {elapsed_s:6.1f} s")
+        self.progress.flush()
+
+
+def run_pipeline(asm: Assembly, recorder: Recorder, progress: TextIO | None = sys.stderr) -> RunSummary:
+    """Run an assembled pipeline to its end; the recorder is left open for the caller."""
+    return Runner(asm, recorder, progress).run()

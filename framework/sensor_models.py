@@ -1,0 +1,189 @@
+"""Range sensor models p(r|d) and the occupancy transform (thesis 3.3.2, 3.4.4-3.4.5, Appendix A).
+
+A range sensor model turns a reading ``r`` (metres) into a piecewise-constant pdf of the
+obstacle surface position along the beam: ``n_bins`` bins of width ``q = bin_width_m`` whose
+first bin starts ``window_start_m`` from the sensor. Three models:
+
+- :class:`GaussianRangeModel`: bins from differences of the normal CDF (Appendix A, ``d1_i``),
+  centred on the reading, ``sigma_m`` constant or growing with range.
+- :class:`HistogramRangeModel`: measured bin masses given as a table (fig. 3.23-3.26), one bin
+  (``center_bin``) centred on the reading.
+- :class:`SegmentedRangeModel`: a model per range interval (the IR sensor's four segments,
+  3.4.5 and Appendix C).
+
+The occupancy transform (Appendix A) turns a surface pdf ``q`` into cell occupancy along the
+beam: ``p_i = 0.5*q_i + 0.5*sum_{k<=i} q_k``.
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import numpy as np
+
+
+def normal_cdf(x: np.ndarray | float, mean: float = 0.0, sigma: float = 1.0) -> np.ndarray:
+    """Cumulative normal distribution (MathCAD's ``cnorm`` after standardising)."""
+    z = (np.asarray(x, dtype=np.float64) - mean) / (sigma * math.sqrt(2.0))
+    erf = np.vectorize(math.erf, otypes=[np.float64])
+    return 0.5 * (1.0 + erf(z))
+
+
+def gaussian_bins(edges_m: np.ndarray, mean_m: float, sigma_m: float) -> np.ndarray:
+    """Mass of N(mean, sigma) in each bin ``[edges[i], edges[i+1])``: Appendix A's ``d1_i``."""
+    cdf = normal_cdf(np.asarray(edges_m, dtype=np.float64), mean_m, sigma_m)
+    return np.diff(cdf)
+
+
+def occupancy_transform(surface_pdf: np.ndarray) -> np.ndarray:
+    """Appendix A: ``p_i = 0.5*q_i + 0.5*sum_{k<=i} q_k`` along the last axis.
+
+    Cells before the surface tend to 0 (empty), the surface cell to 1, cells behind it to 0.5
+    (unknown, masked by the surface). An ideal sensor (one bin of mass 1) gives exactly 0/1/0.5.
+    """
+    q = np.asarray(surface_pdf, dtype=np.float64)
+    return 0.5 * q + 0.5 * np.cumsum(q, axis=-1)
+
+
+def surface_posterior(prior: np.ndarray, likelihood: np.ndarray, floor: float = 0.0) -> np.ndarray:
+    """Fig. 3.2: posterior = prior times model, normalised to one (``floor`` guards the sum)."""
+    num = np.asarray(prior, dtype=np.float64) * np.asarray(likelihood, dtype=np.float64)
+    total = max(float(num.sum()), floor)
+    if total <= 0.0:
+        raise ValueError("prior and model have no overlap: the posterior is undefined")
+    return num / total
+
+
+@dataclass(frozen=True, slots=True)
+class BeamWindows:
+    """Surface pdf windows for ``n`` readings: start distance (m), masses ``(n, max_bins)``,
+    bins used per reading, and the bin width ``q`` in metres."""
+
+    window_start_m: np.ndarray
+    masses: np.ndarray
+    n_bins: np.ndarray
+    bin_width_m: float
+
+
+class RangeSensorModel(ABC):
+    """p(r|d) of a range sensor, expressed as surface pdf windows of bin width ``bin_width_m``."""
+
+    bin_width_m: float
+
+    @abstractmethod
+    def bins_for(self, range_m: float) -> tuple[float, np.ndarray]:
+        """Window for one reading: (start of bin 0 in metres from the sensor, masses summing to 1)."""
+
+    def windows(self, ranges_m: np.ndarray) -> BeamWindows:
+        """Windows for a batch of readings (metres), zero-padded to the widest window."""
+        rows = [_clip_at_sensor(*self.bins_for(float(r)), self.bin_width_m) for r in ranges_m]
+        width = max((len(m) for _, m in rows), default=1)
+        masses = np.zeros((len(rows), width), dtype=np.float64)
+        starts = np.zeros(len(rows), dtype=np.float64)
+        n_bins = np.zeros(len(rows), dtype=np.int32)
+        for i, (start, m) in enumerate(rows):
+            starts[i] = start
+            masses[i, : len(m)] = m
+            n_bins[i] = len(m)
+        return BeamWindows(starts, masses, n_bins, self.bin_width_m)
+
+
+def _clip_at_sensor(start: float, masses: np.ndarray, q: float) -> tuple[float, np.ndarray]:
+    """Drop bins lying wholly behind the sensor (start < 0) and renormalise what is left."""
+    if start >= 0.0:
+        return start, masses
+    skip = min(int(math.floor(-start / q + 1e-9)), len(masses) - 1)
+    kept = masses[skip:]
+    total = kept.sum()
+    kept = kept / total if total > 0 else np.full(len(kept), 1.0 / len(kept))
+    return max(start + skip * q, 0.0), kept
+
+
+class HistogramRangeModel(RangeSensorModel):
+    """A measured histogram (fig. 3.23-3.26): ``masses`` per bin of ``bin_width_m``, with bin
+    ``center_bin`` (default: the middle one) centred on the reading plus ``bias_m``."""
+
+    def __init__(
+        self,
+        masses: np.ndarray | list[float],
+        bin_width_m: float,
+        center_bin: int | None = None,
+        bias_m: float = 0.0,
+    ) -> None:
+        m = np.asarray(masses, dtype=np.float64)
+        if m.ndim != 1 or len(m) == 0 or np.any(m < 0) or not np.all(np.isfinite(m)):
+            raise ValueError("histogram masses must be a non-empty list of finite values >= 0")
+        if abs(m.sum() - 1.0) > 1e-6:
+            raise ValueError(f"histogram masses must sum to 1, they sum to {m.sum():.6g}")
+        self.masses = m
+        self.bin_width_m = float(bin_width_m)
+        self.center_bin = len(m) // 2 if center_bin is None else int(center_bin)
+        if not 0 <= self.center_bin < len(m):
+            raise ValueError(f"center_bin {self.center_bin} outside 0..{len(m) - 1}")
+        self.bias_m = float(bias_m)
+
+    def bins_for(self, range_m: float) -> tuple[float, np.ndarray]:
+        start = range_m + self.bias_m - (self.center_bin + 0.5) * self.bin_width_m
+        return start, self.masses
+
+
+class GaussianRangeModel(RangeSensorModel):
+    """Gaussian surface pdf (Appendix A, eq. 3.20) in bins of ``bin_width_m`` centred on the
+    reading; ``sigma_m = sigma0_m + sigma_per_m * r + sigma_per_m2 * r**2``; the window spans
+    ``+-half_width_sigmas`` standard deviations (at least one bin) and is renormalised."""
+
+    def __init__(
+        self,
+        sigma0_m: float,
+        bin_width_m: float,
+        sigma_per_m: float = 0.0,
+        sigma_per_m2: float = 0.0,
+        half_width_sigmas: float = 3.0,
+    ) -> None:
+        if sigma0_m < 0 or sigma_per_m < 0 or sigma_per_m2 < 0 or bin_width_m <= 0:
+            raise ValueError("sigma terms must be >= 0 and bin_width_m > 0")
+        self.sigma0_m, self.sigma_per_m, self.sigma_per_m2 = sigma0_m, sigma_per_m, sigma_per_m2
+        self.bin_width_m = float(bin_width_m)
+        self.half_width_sigmas = half_width_sigmas
+
+    def sigma_at(self, range_m: float) -> float:
+        return self.sigma0_m + self.sigma_per_m * range_m + self.sigma_per_m2 * range_m**2
+
+    def bins_for(self, range_m: float) -> tuple[float, np.ndarray]:
+        q = self.bin_width_m
+        sigma = self.sigma_at(range_m)
+        half = max(0, math.ceil(self.half_width_sigmas * sigma / q - 0.5))
+        start = range_m - (half + 0.5) * q
+        if sigma == 0.0:
+            return start, np.ones(1)
+        edges = start + q * np.arange(2 * half + 2)
+        m = gaussian_bins(edges, range_m, sigma)
+        return start, m / m.sum()
+
+
+class SegmentedRangeModel(RangeSensorModel):
+    """A model per range interval (3.4.5): segment ``i`` serves readings in
+    ``(upper_m[i-1], upper_m[i]]``; readings beyond the last bound use the last model."""
+
+    def __init__(self, upper_m: list[float], models: list[RangeSensorModel]) -> None:
+        if len(upper_m) != len(models) or not models:
+            raise ValueError("need one upper bound per segment model")
+        if any(b <= a for a, b in zip(upper_m, upper_m[1:], strict=False)):
+            raise ValueError("segment upper bounds must increase")
+        widths = {m.bin_width_m for m in models}
+        if len(widths) != 1:
+            raise ValueError(f"all segments must share one bin width, got {sorted(widths)}")
+        self.upper_m = list(upper_m)
+        self.models = list(models)
+        self.bin_width_m = models[0].bin_width_m
+
+    def segment_for(self, range_m: float) -> int:
+        for i, bound in enumerate(self.upper_m):
+            if range_m <= bound:
+                return i
+        return len(self.models) - 1
+
+    def bins_for(self, range_m: float) -> tuple[float, np.ndarray]:
+        return self.models[self.segment_for(range_m)].bins_for(range_m)

@@ -1,0 +1,103 @@
+"""Logical sensors (thesis 2.1.1 item 3, fig. 2.2-2.3).
+
+A logical sensor separates what a sensor is used for from the physical device. Each is a
+plugin-provided class with a ``kind``, a pydantic ``Config`` (subclass of
+:class:`SensorConfig`), an optional declared sensor model p(r|d), the blackboard topics it
+consumes (none for a physical sensor) and the observations it posts.
+
+Topics used by the core: ``range`` (:class:`RangeObservation`, fused into the grids),
+``pose`` (:class:`PoseObservation`, the vehicle pose track) and ``raw`` (:class:`RawReading`,
+recorded for replay).
+"""
+
+from __future__ import annotations
+
+from abc import ABC
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, ClassVar
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from framework.geometry import Pose2D
+from framework.observations import Observation, seconds_to_ns
+from framework.sensor_models import RangeSensorModel
+
+if TYPE_CHECKING:
+    from framework.sim.world import World
+
+TOPIC_RANGE, TOPIC_POSE, TOPIC_RAW = "range", "pose", "raw"
+Posting = tuple[str, Observation]
+
+
+class SensorConfig(BaseModel):
+    """Fields every sensor section has; plugins subclass it and add ``kind: Literal[...]``."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+    name: str = Field(
+        pattern=r"^[A-Za-z][A-Za-z0-9_]*$", description="Unique sensor name (entity paths)."
+    )
+    period_s: float | None = Field(
+        None, gt=0, description="Sampling period in seconds (None: only consumes topics)."
+    )
+    phase_s: float = Field(0.0, ge=0, description="Time of the first sample, seconds.")
+
+
+@dataclass
+class SensorContext:
+    """What a sensor may use: the simulated world (None on hardware), the vehicle's true pose
+    (simulation only), a seeded random generator of its own, the grid size and config folder."""
+
+    world: World | None
+    true_pose: Callable[[int], Pose2D]
+    rng: np.random.Generator
+    grid_resolution_m: float
+    config_dir: Path
+
+
+class LogicalSensor(ABC):
+    """Base of every logical sensor; concrete classes are named qualifier + ``Sensor``."""
+
+    kind: ClassVar[str]
+    Config: ClassVar[type[SensorConfig]]
+    consumes: ClassVar[tuple[str, ...]] = ()
+    posts: ClassVar[tuple[str, ...]] = ()
+
+    def __init__(self, config: Any, context: SensorContext) -> None:
+        self.config = config
+        self.context = context
+        self.name: str = config.name
+
+    @property
+    def period_ns(self) -> int | None:
+        p = self.config.period_s
+        return None if p is None else seconds_to_ns(p)
+
+    @property
+    def phase_ns(self) -> int:
+        return seconds_to_ns(self.config.phase_s)
+
+    def sensor_model(self) -> RangeSensorModel | None:
+        """The declared model p(r|d) of the range readings this sensor posts, if any."""
+        return None
+
+    def mounting(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """Beam origins ``(n, 2)`` m and directions ``(n,)`` rad in the vehicle frame."""
+        return None
+
+    def poll(self, stamp_ns: int) -> list[Posting]:
+        """Take a reading at ``stamp_ns`` (called every period); returns (topic, observation)."""
+        return []
+
+    def consume(self, topic: str, obs: Observation) -> list[Posting]:
+        """Handle an observation of a consumed topic, delivered in stamp order."""
+        return []
+
+    def counters(self) -> dict[str, int]:
+        """Sensor-specific counters for the summary (e.g. dropped bytes by reason)."""
+        return {}
+
+    def close(self) -> None:
+        """Release devices, threads and files."""

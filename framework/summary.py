@@ -1,0 +1,138 @@
+"""The end-of-run summary: printed as a table and written as JSON with ``--json``."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from framework.decisions import LABEL_NAMES
+
+if TYPE_CHECKING:
+    from framework.runner import Runner
+
+
+@dataclass
+class RunSummary:
+    """Counts, timings and metrics of one run (keys of :meth:`as_dict` are stable)."""
+
+    pipeline: str
+    observations: dict[str, dict[str, int]]
+    beams: int
+    cell_updates: int
+    drops: dict[str, Any]
+    steps: int
+    recorded_steps: int
+    wall_s: float
+    sim_s: float
+    metrics: dict[str, Any] = field(default_factory=dict)
+    sensors: dict[str, dict[str, int]] = field(default_factory=dict)
+
+    @property
+    def realtime_factor(self) -> float:
+        return self.sim_s / self.wall_s if self.wall_s > 0 else float("inf")
+
+    @classmethod
+    def build(cls, runner: Runner, wall_s: float) -> RunSummary:
+        asm = runner.asm
+        labels = asm.decision.decide(asm.fusion.global_map)
+        counts = np.bincount(labels.ravel(), minlength=3)
+        metrics: dict[str, Any] = {
+            "decision": {
+                "rule": asm.config.decision.kind,
+                **{LABEL_NAMES[i]: int(counts[i]) for i in range(3)},
+            },
+            "observed_cells": int(asm.fusion.global_map.observed.sum()),
+        }
+        if runner.profiles:
+            metrics["radial_profile"] = {
+                "rule": asm.config.fusion.rule,
+                "rasterizer": asm.config.fusion.rasterizer,
+                "snapshots": {k: p.as_dict() for k, p in runner.profiles.items()},
+            }
+        return cls(
+            pipeline=asm.config.name,
+            observations=runner.counters.observations,
+            beams=runner.counters.beams,
+            cell_updates=runner.counters.cell_updates,
+            drops=asm.drops.as_dict(),
+            steps=runner.counters.steps,
+            recorded_steps=runner.counters.recorded_steps,
+            wall_s=wall_s,
+            sim_s=runner.duration_ns * 1e-9,
+            metrics=metrics,
+            sensors={s.name: s.counters() for s in asm.sensors if s.counters()},
+        )
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "pipeline": self.pipeline,
+            "observations": self.observations,
+            "beams": self.beams,
+            "cell_updates": self.cell_updates,
+            "drops": self.drops,
+            "steps": self.steps,
+            "recorded_steps": self.recorded_steps,
+            "wall_s": self.wall_s,
+            "sim_s": self.sim_s,
+            "realtime_factor": self.realtime_factor,
+            "metrics": self.metrics,
+            "sensors": self.sensors,
+        }
+
+    def write_json(self, path: str | Path) -> None:
+        p = Path(path)
+        p.parent.mkdir(parents=True, exist_ok=True)
+        p.write_text(json.dumps(self.as_dict(), indent=2) + "\n")
+
+    def format(self) -> str:
+        """A human-readable summary table."""
+        lines = [f"pipeline {self.pipeline}: {self.steps} steps"]
+        lines.append("observations by source:")
+        for src, topics in sorted(self.observations.items()):
+            lines.append(f"  {src:<16} " + ", ".join(f"{t} {n}" for t, n in sorted(topics.items())))
+        lines.append(f"beams fused      {self.beams}")
+        lines.append(f"cell updates     {self.cell_updates}")
+        by_reason = self.drops.get("by_reason", {})
+        lines.append(
+            "drops            "
+            + (", ".join(f"{r} {n}" for r, n in sorted(by_reason.items())) or "none")
+        )
+        lines.append(f"wall time        {self.wall_s:.3f} s")
+        lines.append(f"simulated time   {self.sim_s:.3f} s")
+        lines.append(f"real-time factor {self.realtime_factor:.1f}x")
+        dec = self.metrics.get("decision", {})
+        lines.append(
+            f"decision ({dec.get('rule')}): empty {dec.get('empty')}, "
+            f"occupied {dec.get('occupied')}, unknown {dec.get('unknown')}"
+        )
+        lines.extend(_format_profiles(self.metrics.get("radial_profile")))
+        return "\n".join(lines)
+
+
+def _format_profiles(prof: dict[str, Any] | None) -> list[str]:
+    if not prof:
+        return []
+    snaps = prof["snapshots"]
+    labels = list(snaps)
+    first = snaps[labels[0]]
+    out = [f"radial occupancy profile, rule {prof['rule']}, rasterizer {prof['rasterizer']}:"]
+    out.append("  ring (m)   " + "".join(f"{lab:>12}" for lab in labels))
+    for i, inner in enumerate(first["inner_m"]):
+        w = first["inner_m"][1] - first["inner_m"][0] if len(first["inner_m"]) > 1 else 0
+        vals = []
+        for lab in labels:
+            v = snaps[lab]["mean_p"][i]
+            vals.append(f"{'-' if v is None else f'{v:.3f}':>12}")
+        out.append(f"  {inner:4.2f}-{inner + w:4.2f}" + "".join(vals))
+    for lab in labels:
+        means = [(v if v is not None else -1.0) for v in snaps[lab]["mean_p"]]
+        k = int(np.argmax(means))
+        w = first["inner_m"][1] - first["inner_m"][0]
+        out.append(
+            f"  peak after {lab}: {means[k]:.3f} at {first['inner_m'][k] + w / 2:.2f} m"
+        )
+    return out

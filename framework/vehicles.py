@@ -1,0 +1,66 @@
+"""Simulated vehicles: the ground truth a simulated run moves through.
+
+A vehicle plugin advances its true pose with the simulated clock; simulated sensors read the
+world from that pose, while the fusion only ever sees the pose the pose sensors post.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import Any, ClassVar, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from framework.geometry import Pose2D
+
+
+class Vehicle(ABC):
+    """Base of every simulated vehicle."""
+
+    kind: ClassVar[str]
+    Config: ClassVar[type[BaseModel]]
+    footprint_m: tuple[float, float] | None = None
+
+    def __init__(self, config: Any) -> None:
+        self.config = config
+
+    @abstractmethod
+    def advance_to(self, stamp_ns: int) -> None:
+        """Move the simulation forward to ``stamp_ns`` (monotone)."""
+
+    @abstractmethod
+    def true_pose(self, stamp_ns: int) -> Pose2D:
+        """The true pose at ``stamp_ns`` (at or before the time advanced to)."""
+
+    def events(self) -> list[str]:
+        """Events since the last call (collisions, ...), for the log."""
+        return []
+
+
+class StaticVehicleConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+    kind: Literal["static"] = Field(description="A vehicle that never moves.")
+    pose: tuple[float, float, float] = Field(
+        (0.0, 0.0, 0.0), description="x (m), y (m), heading (degrees)."
+    )
+
+
+class StaticVehicle(Vehicle):
+    """A vehicle standing still at ``pose`` (x m, y m, heading degrees): the thesis's rotary
+    sensor inside the cylinder (fig. 3.34)."""
+
+    kind = "static"
+    Config = StaticVehicleConfig
+
+    def __init__(self, config: StaticVehicleConfig) -> None:
+        super().__init__(config)
+        import math
+
+        x, y, th = config.pose
+        self._pose = Pose2D(x, y, math.radians(th))
+
+    def advance_to(self, stamp_ns: int) -> None:
+        return None
+
+    def true_pose(self, stamp_ns: int) -> Pose2D:
+        return self._pose

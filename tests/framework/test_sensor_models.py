@@ -1,0 +1,92 @@
+"""Range sensor models: window placement, masses, segmentation, batching."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from framework.sensor_model_config import (
+    GaussianModelConfig,
+    HistogramModelConfig,
+    SegmentedModelConfig,
+    build_sensor_model,
+)
+from framework.sensor_models import (
+    GaussianRangeModel,
+    HistogramRangeModel,
+    SegmentedRangeModel,
+)
+
+CYLINDER = [0.01, 0.04, 0.1, 0.2, 0.3, 0.2, 0.1, 0.04, 0.01]
+
+
+def test_histogram_centre_bin_is_centred_on_the_reading():
+    m = HistogramRangeModel(CYLINDER, 0.1)
+    start, masses = m.bins_for(1.0)
+    assert start == pytest.approx(0.55)  # centre of bin 4 at 0.55 + 4.5 * 0.1 = 1.0
+    assert masses.tolist() == CYLINDER
+
+
+def test_histogram_rejects_masses_not_summing_to_one():
+    with pytest.raises(ValueError, match="sum to 1"):
+        HistogramRangeModel([0.5, 0.4], 0.1)
+
+
+def test_gaussian_window_is_symmetric_and_normalised():
+    m = GaussianRangeModel(0.15, 0.1)
+    start, masses = m.bins_for(2.5)
+    assert masses.sum() == pytest.approx(1.0)
+    assert np.allclose(masses, masses[::-1])
+    n = len(masses)
+    assert n % 2 == 1 and start + (n // 2 + 0.5) * 0.1 == pytest.approx(2.5)
+    # +-3 sigma = 0.45 m covers 4.5 bins on each side of the centre bin's half-width
+    assert n == 9
+
+
+def test_gaussian_sigma_grows_with_range_and_zero_sigma_is_ideal():
+    m = GaussianRangeModel(0.01, 0.1, sigma_per_m2=0.01)
+    assert len(m.bins_for(4.0)[1]) > len(m.bins_for(1.0)[1])
+    start, masses = GaussianRangeModel(0.0, 0.1).bins_for(1.0)
+    assert masses.tolist() == [1.0] and start == pytest.approx(0.95)
+
+
+def test_segmented_picks_the_model_by_range_interval():
+    near = HistogramRangeModel([0.25, 0.5, 0.25], 0.1)
+    far = HistogramRangeModel([0.1, 0.2, 0.4, 0.2, 0.1], 0.1)
+    seg = SegmentedRangeModel([1.5, 3.0], [near, far])
+    assert seg.segment_for(1.5) == 0 and seg.segment_for(1.51) == 1
+    assert seg.segment_for(9.0) == 1
+    assert len(seg.bins_for(1.0)[1]) == 3 and len(seg.bins_for(2.0)[1]) == 5
+    with pytest.raises(ValueError, match="increase"):
+        SegmentedRangeModel([3.0, 1.5], [near, far])
+
+
+def test_windows_batch_pads_and_clips_behind_the_sensor():
+    near = HistogramRangeModel([0.25, 0.5, 0.25], 0.1)
+    far = HistogramRangeModel([0.1, 0.2, 0.4, 0.2, 0.1], 0.1)
+    win = SegmentedRangeModel([1.5, 3.0], [near, far]).windows(np.array([1.0, 2.0, 0.05]))
+    assert win.masses.shape == (3, 5)
+    assert win.n_bins.tolist() == [3, 5, 2]
+    assert win.masses[0, 3:].tolist() == [0.0, 0.0]
+    # reading 0.05 m: the first bin [-0.1, 0.0) lies behind the sensor and is dropped
+    assert win.window_start_m[2] == pytest.approx(0.0)
+    assert win.masses[2, :2].sum() == pytest.approx(1.0)
+    assert win.masses[2, :2] == pytest.approx([2 / 3, 1 / 3])
+
+
+def test_configs_build_models_with_the_grid_step_as_default_q():
+    h = build_sensor_model(HistogramModelConfig(kind="histogram", masses=CYLINDER), 0.1)
+    assert h.bin_width_m == 0.1
+    g = build_sensor_model(GaussianModelConfig(kind="gaussian", sigma_m=0.1, bin_width_m=0.05), 0.1)
+    assert g.bin_width_m == 0.05
+    seg = SegmentedModelConfig.model_validate(
+        {
+            "kind": "segmented",
+            "segments": [
+                {"upper_m": 1.5, "model": {"kind": "histogram", "masses": [0.5, 0.5]}},
+                {"upper_m": 3.0, "model": {"kind": "gaussian", "sigma_m": 0.07}},
+            ],
+        }
+    )
+    model = build_sensor_model(seg, 0.1)
+    assert isinstance(model, SegmentedRangeModel) and model.upper_m == [1.5, 3.0]
