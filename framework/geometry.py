@@ -17,7 +17,7 @@ class Pose2D:
     theta: float
 
     def compose(self, other: Pose2D) -> Pose2D:
-        """``self * other``: ``other`` expressed in this pose's frame, returned in the parent frame."""
+        """``self * other``: ``other`` expressed in this pose's frame, in the parent frame."""
         c, s = math.cos(self.theta), math.sin(self.theta)
         return Pose2D(
             self.x + c * other.x - s * other.y,
@@ -44,6 +44,6 @@ def wrap_angle(a: float) -> float:
 
 
 def interpolate_pose(a: Pose2D, b: Pose2D, w: float) -> Pose2D:
-    """Linear interpolation between two poses, the heading along the shorter arc; ``w`` in [0, 1]."""
+    """Linear interpolation between two poses, heading on the shorter arc; ``w`` in [0, 1]."""
     dth = wrap_angle(b.theta - a.theta)
     return Pose2D(a.x + w * (b.x - a.x), a.y + w * (b.y - a.y), wrap_angle(a.theta + w * dth))

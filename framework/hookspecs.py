@@ -2,7 +2,7 @@
 
 Plugins contribute component types through registry objects passed into the hooks (tox's
 pattern): ``registry.add(MySensor)``. Hooks return nothing. Each is called once, after all
-plugins are loaded, in pluggy's order (last registered first).
+plugins are loaded, in registration order (see ``framework.plugin_manager``).
 """
 
 from __future__ import annotations

@@ -38,7 +38,7 @@ class RawReading(Observation):
 
 @dataclass(frozen=True, slots=True)
 class PoseObservation(Observation):
-    """The vehicle pose in the world frame at ``stamp_ns``; ``covariance`` 3x3 over (x, y, theta)."""
+    """The vehicle pose in the world frame at ``stamp_ns``; ``covariance`` 3x3 (x, y, theta)."""
 
     pose: Pose2D = Pose2D(0.0, 0.0, 0.0)
     covariance: np.ndarray | None = None

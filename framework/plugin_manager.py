@@ -2,7 +2,9 @@
 
 Built-in plugins are registered exactly like third-party ones. Entry points are iterated one
 by one (not with pluggy's bulk loader) so that a plugin that fails to import, or whose hook
-implementations do not validate, is reported by name while the others load. In strict mode
+implementations do not validate, is reported by name while the others load. Registration hooks run
+in registration order (entry points sorted by name, then extra plugins), so when two plugins
+claim one kind, the later one is the one reported. In strict mode
 (used by the tests and ``--strict-plugins``) any such failure raises :class:`PluginLoadError`.
 """
 
@@ -99,7 +101,7 @@ def _fill_registry(
     attributed to its plugin and a plugin whose hook raises is reported by name."""
     for category, hook_name in hookspecs.HOOKS_BY_CATEGORY.items():
         target = registry.categories()[category]
-        for impl in reversed(getattr(pm.hook, hook_name).get_hookimpls()):
+        for impl in getattr(pm.hook, hook_name).get_hookimpls():  # registration order
             registry.set_current_plugin(impl.plugin_name)
             try:
                 impl.function(registry=target)

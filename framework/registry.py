@@ -28,7 +28,7 @@ class KindRegistry(Generic[T]):
         self.current_plugin = "<unknown>"
 
     def add(self, component: type[T]) -> None:
-        """Register ``component`` under its ``kind``; a second component of that kind is an error."""
+        """Register ``component`` under its ``kind``; a second of that kind is an error."""
         kind = getattr(component, "kind", None)
         config = getattr(component, "Config", None)
         if not isinstance(kind, str) or not kind:

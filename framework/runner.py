@@ -57,9 +57,7 @@ class Runner:
         )
         for topic in self._topics():
             self.board.add_topic(topic)
-        self.poses = PoseTrack(
-            max_extrapolation_ns=seconds_to_ns(run.pose_hold_s), drops=asm.drops
-        )
+        self.poses = PoseTrack(max_extrapolation_ns=seconds_to_ns(run.pose_hold_s), drops=asm.drops)
         self.counters = _Counters()
         self.profiles: dict[str, RadialProfile] = {}
         report = asm.config.report.radial_profile
@@ -161,14 +159,21 @@ class Runner:
         cells, masses = [], []
         for k, (o, a) in enumerate(zip(origins[valid], angles[valid], strict=True)):
             c, m = rasterize_beam(
-                geo, o, a, win.window_start_m[k], win.masses[k, : win.n_bins[k]],
-                win.bin_width_m, self.asm.config.fusion.rasterizer,
+                geo,
+                o,
+                a,
+                win.window_start_m[k],
+                win.masses[k, : win.n_bins[k]],
+                win.bin_width_m,
+                self.asm.config.fusion.rasterizer,
             )
             cells.append(c)
             masses.append(m)
         if cells:
             self.rec.log_beam_windows(
-                obs.source, geo.cell_to_world(np.concatenate(cells)), np.concatenate(masses),
+                obs.source,
+                geo.cell_to_world(np.concatenate(cells)),
+                np.concatenate(masses),
                 geo.resolution_m,
             )
 
@@ -203,8 +208,9 @@ class Runner:
         if world is not None:
             from framework.sim.ground_truth import ground_truth_raster
 
-            self.rec.log_world(world.outlines(), ground_truth_raster(world, self.asm.geometry),
-                               self.asm.geometry)
+            self.rec.log_world(
+                world.outlines(), ground_truth_raster(world, self.asm.geometry), self.asm.geometry
+            )
         for s in self.asm.sensors:
             mount = s.mounting()
             if mount is not None:
@@ -234,11 +240,15 @@ class Runner:
         frac = min(1.0, stamp_ns / max(self.duration_ns, 1))
         bar = "#" * int(30 * frac)
         assert self.progress is not None
-        self.progress.write(f"\r[{bar:<30}] {100 * frac:5.1f}%  sim {stamp_ns * 1e-9:8.2f} s  "
-                            f"wall {elapsed_s:6.1f} s")
+        self.progress.write(
+            f"\r[{bar:<30}] {100 * frac:5.1f}%  sim {stamp_ns * 1e-9:8.2f} s  "
+            f"wall {elapsed_s:6.1f} s"
+        )
         self.progress.flush()
 
 
-def run_pipeline(asm: Assembly, recorder: Recorder, progress: TextIO | None = sys.stderr) -> RunSummary:
+def run_pipeline(
+    asm: Assembly, recorder: Recorder, progress: TextIO | None = sys.stderr
+) -> RunSummary:
     """Run an assembled pipeline to its end; the recorder is left open for the caller."""
     return Runner(asm, recorder, progress).run()

@@ -74,7 +74,7 @@ class RangeSensorModel(ABC):
 
     @abstractmethod
     def bins_for(self, range_m: float) -> tuple[float, np.ndarray]:
-        """Window for one reading: (start of bin 0 in metres from the sensor, masses summing to 1)."""
+        """Window for one reading: (start of bin 0, metres from the sensor; masses summing to 1)."""
 
     def windows(self, ranges_m: np.ndarray) -> BeamWindows:
         """Windows for a batch of readings (metres), zero-padded to the widest window."""

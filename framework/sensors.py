@@ -99,5 +99,5 @@ class LogicalSensor(ABC):
         """Sensor-specific counters for the summary (e.g. dropped bytes by reason)."""
         return {}
 
-    def close(self) -> None:
+    def close(self) -> None:  # noqa: B027 - optional hook, nothing to release by default
         """Release devices, threads and files."""

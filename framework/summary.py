@@ -132,7 +132,5 @@ def _format_profiles(prof: dict[str, Any] | None) -> list[str]:
         means = [(v if v is not None else -1.0) for v in snaps[lab]["mean_p"]]
         k = int(np.argmax(means))
         w = first["inner_m"][1] - first["inner_m"][0]
-        out.append(
-            f"  peak after {lab}: {means[k]:.3f} at {first['inner_m'][k] + w / 2:.2f} m"
-        )
+        out.append(f"  peak after {lab}: {means[k]:.3f} at {first['inner_m'][k] + w / 2:.2f} m")
     return out

@@ -31,7 +31,9 @@ class GridConfig(BaseModel):
     def _clamp_around_prior(self) -> GridConfig:
         lo, hi = self.clamp
         if not 0 < lo < self.prior < hi < 1:
-            raise ValueError(f"need 0 < clamp[0] < prior < clamp[1] < 1, got {lo}, {self.prior}, {hi}")
+            raise ValueError(
+                f"need 0 < clamp[0] < prior < clamp[1] < 1, got {lo}, {self.prior}, {hi}"
+            )
         return self
 
 
@@ -43,7 +45,9 @@ class RunConfig(BaseModel):
     )
     seed: int = Field(0, ge=0, description="Seed of every random generator in the run.")
     latency_s: float = Field(
-        0.0, ge=0, description="Reorder window of the blackboard: observations are held this "
+        0.0,
+        ge=0,
+        description="Reorder window of the blackboard: observations are held this "
         "long so late arrivals can be put back in stamp order.",
     )
     max_buffer: int = Field(10_000, gt=0, description="Bound of each blackboard topic buffer.")

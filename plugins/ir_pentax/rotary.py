@@ -45,7 +45,9 @@ class RotaryIRSensor(LogicalSensor):
     def __init__(self, config: RotaryIRConfig, context) -> None:  # type: ignore[no-untyped-def]
         super().__init__(config, context)
         if context.world is None:
-            raise ValueError(f"sensor {config.name!r}: backend 'sim' needs a 'world' in the pipeline")
+            raise ValueError(
+                f"sensor {config.name!r}: backend 'sim' needs a 'world' in the pipeline"
+            )
         self._model = build_sensor_model(config.model, context.grid_resolution_m)
         self._sample = 0
 
@@ -66,7 +68,9 @@ class RotaryIRSensor(LogicalSensor):
         pose = self.context.true_pose(stamp_ns)
         origin = pose.transform_points(np.array([cfg.mount_m]))
         assert self.context.world is not None
-        r = float(self.context.world.raycast(origin, np.array([pose.theta + angle_v]), cfg.max_range_m)[0])
+        r = float(
+            self.context.world.raycast(origin, np.array([pose.theta + angle_v]), cfg.max_range_m)[0]
+        )
         if cfg.noise_sigma_m > 0 and math.isfinite(r):
             r = max(0.0, r + float(self.context.rng.normal(0.0, cfg.noise_sigma_m)))
         valid = math.isfinite(r) and r <= cfg.max_range_m

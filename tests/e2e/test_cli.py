@@ -1,0 +1,147 @@
+"""The ``gridfuse`` command line on good and bad pipeline files."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+
+from framework.cli import main
+from tests.conftest import PIPELINES
+
+GOOD = (PIPELINES / "cylinder.yaml").read_text()
+
+
+def bad_copy(tmp_path: Path, old: str, new: str) -> tuple[Path, str]:
+    """The cylinder pipeline with one edit, beside a copy of its world; returns (path, text)."""
+    assert old in GOOD, old
+    text = GOOD.replace(old, new, 1)
+    (tmp_path / "worlds").mkdir(exist_ok=True)
+    shutil.copy(PIPELINES / "worlds" / "cylinder.yaml", tmp_path / "worlds" / "cylinder.yaml")
+    path = tmp_path / "cylinder.yaml"
+    path.write_text(text)
+    return path, text
+
+
+def position_of(text: str, needle: str) -> tuple[int, int]:
+    """1-based line and column of the first occurrence of ``needle``."""
+    idx = text.index(needle)
+    line = text.count("\n", 0, idx) + 1
+    col = idx - (text.rfind("\n", 0, idx) + 1) + 1
+    return line, col
+
+
+CASES = {
+    "misspelled key": (
+        "angle_step_deg: 5.0",
+        "angle_stp_deg: 5.0",
+        "angle_stp_deg",
+        "sensors.1.angle_stp_deg",
+        "unknown key",
+    ),
+    "wrong type": (
+        "period_s: 0.01             # 72",
+        "period_s: fast               # 72",
+        "fast",
+        "sensors.1.period_s",
+        "number",
+    ),
+    "unknown kind": (
+        "kind: ir_rotary",
+        "kind: ir_rotry",
+        "ir_rotry",
+        "sensors.1.kind",
+        "valid kinds",
+    ),
+    "duplicate key": (
+        "  rule: bayes",
+        "  rule: bayes\n  rule: thesis",
+        "rule: thesis",
+        "fusion.rule",
+        "duplicate key",
+    ),
+    "NaN": (
+        "noise_sigma_m: 0.0",
+        "noise_sigma_m: .nan",
+        ".nan",
+        "sensors.1.noise_sigma_m",
+        "finite",
+    ),
+    "python tag": (
+        "seed: 0",
+        "seed: !!python/object/apply:os.system ['true']",
+        "!!python",
+        "",
+        "not allowed",
+    ),
+}
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_bad_configs_give_file_line_col_and_fail(case, tmp_path, capsys):
+    old, new, needle, dotted, message = CASES[case]
+    path, text = bad_copy(tmp_path, old, new)
+    line, col = position_of(text, needle)
+    assert main(["validate", str(path)]) != 0
+    err = capsys.readouterr().err
+    assert err.startswith(f"{path}:{line}:{col}: "), err
+    if dotted:
+        assert f": {dotted}: " in err, err
+    assert message in err, err
+
+
+def test_yaml_syntax_error_has_a_position(tmp_path, capsys):
+    path, text = bad_copy(tmp_path, "  prior: 0.5", "  prior: [0.5")
+    assert main(["validate", str(path)]) != 0
+    err = capsys.readouterr().err
+    assert err.startswith(f"{path}:"), err
+    line = int(err.split(":")[1])
+    assert line >= position_of(text, "prior: [0.5")[0]
+
+
+def test_run_refuses_a_bad_config_without_running(tmp_path, capsys):
+    path, _ = bad_copy(tmp_path, "kind: ir_rotary", "kind: ir_rotry")
+    assert main(["run", str(path), "--rrd", str(tmp_path / "x.rrd")]) != 0
+    assert not (tmp_path / "x.rrd").exists()
+
+
+def test_validate_accepts_the_shipped_pipelines(capsys):
+    for path in sorted(PIPELINES.glob("*.yaml")):
+        assert main(["validate", str(path)]) == 0, path
+    assert "ok" in capsys.readouterr().out
+
+
+def test_plugins_lists_kinds(capsys):
+    assert main(["plugins"]) == 0
+    out = capsys.readouterr().out
+    assert "ir_pentax" in out and "ir_rotary" in out and "global_grid" in out
+
+
+def test_run_writes_json_png_and_recording(tmp_path, capsys):
+    rrd, js, png = tmp_path / "c.rrd", tmp_path / "s.json", tmp_path / "png"
+    assert (
+        main(
+            [
+                "run",
+                str(PIPELINES / "cylinder.yaml"),
+                "--rrd",
+                str(rrd),
+                "--json",
+                str(js),
+                "--png",
+                str(png),
+            ]
+        )
+        == 0
+    )
+    out = capsys.readouterr().out
+    assert "radial occupancy profile" in out and "10 turns" in out
+    data = json.loads(js.read_text())
+    for key in ("observations", "drops", "wall_s", "sim_s", "realtime_factor", "metrics"):
+        assert key in data
+    snaps = data["metrics"]["radial_profile"]["snapshots"]
+    assert {"2 turns", "10 turns"} <= set(snaps)
+    assert rrd.stat().st_size > 0
+    assert {p.name for p in png.iterdir()} == {"cylinder_probability.png", "cylinder_decision.png"}

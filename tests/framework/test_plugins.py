@@ -1,0 +1,132 @@
+"""The plugin system: entry points, throwaway plugins, failures reported by name."""
+
+from __future__ import annotations
+
+import importlib.metadata
+import inspect
+import sys
+import textwrap
+from pathlib import Path
+from typing import Any, Literal
+
+import pytest
+from pydantic import Field
+
+from framework import hookspecs, plugin_manager
+from framework.hookspecs import hookimpl
+from framework.plugin_manager import PluginLoadError, load_plugins
+from framework.sensors import TOPIC_RANGE, LogicalSensor, SensorConfig
+
+
+class ThrowawayConfig(SensorConfig):
+    kind: Literal["throwaway_ranger"] = Field(description="Test-only sensor.")
+    range_m: float = Field(1.0, gt=0, description="Constant reading.")
+
+
+class ThrowawaySensor(LogicalSensor):
+    kind = "throwaway_ranger"
+    Config = ThrowawayConfig
+    posts = (TOPIC_RANGE,)
+
+
+class ThrowawayPlugin:
+    @hookimpl
+    def gridfuse_register_sensors(self, registry: Any) -> None:
+        registry.add(ThrowawaySensor)
+
+
+def test_builtin_plugins_load_strictly_and_provide_their_kinds():
+    plugins = load_plugins(strict=True)
+    assert not plugins.failures
+    assert {"core", "ir_pentax"} <= set(plugins.names())
+    provided = plugins.registry.provided_by()
+    assert "ir_rotary" in provided["ir_pentax"]["sensors"]
+    assert "global_grid" in provided["core"]["fusion"]
+    assert set(provided["core"]["decisions"]) == {"map", "band", "threshold"}
+
+
+def test_throwaway_plugin_adds_a_sensor_kind_a_pipeline_can_use(tmp_path: Path):
+    from framework.config.pipeline import load_pipeline
+
+    plugins = load_plugins(strict=True, extra=[("throwaway", ThrowawayPlugin())])
+    try:
+        assert "throwaway_ranger" in plugins.registry.sensors
+        path = tmp_path / "p.yaml"
+        path.write_text(
+            textwrap.dedent(
+                """\
+                name: t
+                run: {duration_s: 1.0}
+                fusion: {kind: global_grid}
+                sensors:
+                  - {name: pose, kind: true_pose, period_s: 0.1}
+                  - {name: r, kind: throwaway_ranger, period_s: 0.1, range_m: 2.0}
+                """
+            )
+        )
+        cfg = load_pipeline(path, plugins.registry)
+        assert cfg.sensors[1].range_m == 2.0
+        assert isinstance(cfg.sensors[1], ThrowawayConfig)
+    finally:
+        plugins.manager.unregister(name="throwaway")
+
+
+def _fake_entry_point(monkeypatch: pytest.MonkeyPatch, tmp_path: Path, body: str) -> None:
+    (tmp_path / "gridfuse_broken_plugin.py").write_text(body)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    sys.modules.pop("gridfuse_broken_plugin", None)
+    real = list(plugin_manager._entry_points())
+    fake = importlib.metadata.EntryPoint(
+        name="broken", value="gridfuse_broken_plugin", group=plugin_manager.ENTRY_POINT_GROUP
+    )
+    monkeypatch.setattr(plugin_manager, "_entry_points", lambda: [*real, fake])
+
+
+def test_plugin_that_raises_on_import_is_reported_by_name(monkeypatch, tmp_path):
+    _fake_entry_point(monkeypatch, tmp_path, "raise RuntimeError('boom at import')\n")
+    plugins = load_plugins(strict=False)
+    assert [f.name for f in plugins.failures] == ["broken"]
+    assert "boom at import" in str(plugins.failures[0])
+    assert "ir_rotary" in plugins.registry.sensors  # the others still loaded
+    with pytest.raises(PluginLoadError, match="'broken'.*boom at import"):
+        load_plugins(strict=True)
+
+
+def test_misspelled_hook_is_caught_by_check_pending(monkeypatch, tmp_path):
+    body = (
+        "from framework.hookspecs import hookimpl\n"
+        "@hookimpl\n"
+        "def gridfuse_register_sensor(registry):\n"
+        "    pass\n"
+    )
+    _fake_entry_point(monkeypatch, tmp_path, body)
+    plugins = load_plugins(strict=False)
+    assert [f.name for f in plugins.failures] == ["broken"]
+    assert "gridfuse_register_sensor" in plugins.failures[0].error
+    with pytest.raises(PluginLoadError, match="broken"):
+        load_plugins(strict=True)
+
+
+def test_two_components_with_one_kind_are_rejected():
+    class Clash:
+        @hookimpl
+        def gridfuse_register_sensors(self, registry: Any) -> None:
+            registry.add(type("Other", (ThrowawaySensor,), {"kind": "true_pose"}))
+
+    with pytest.raises(PluginLoadError, match="'true_pose'.*'core'.*'clash'"):
+        load_plugins(strict=True, extra=[("clash", Clash())])
+    plugins = load_plugins(strict=False, extra=[("clash", Clash())])
+    assert [f.name for f in plugins.failures] == ["clash"]
+
+
+def test_every_hook_is_documented_and_exercised():
+    specs = [
+        n for n, f in inspect.getmembers(hookspecs, inspect.isfunction) if n.startswith("gridfuse_")
+    ]
+    assert sorted(specs) == sorted(hookspecs.HOOKS_BY_CATEGORY.values())
+    for name in specs:
+        doc = inspect.getdoc(getattr(hookspecs, name)) or ""
+        assert "registry" in doc and "Called" in doc, name
+    plugins = load_plugins(strict=True)
+    for category, reg in plugins.registry.categories().items():
+        assert len(reg) > 0, f"no plugin implements the hook for {category}"
