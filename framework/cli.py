@@ -52,7 +52,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(f"{args.pipeline}: {exc}", file=sys.stderr)
         return 2
     rrd = None if args.no_record else Path(args.rrd or Path("runs") / f"{config.name}.rrd")
-    recorder = Recorder(f"gridfuse/{config.name}", path=rrd, spawn=args.spawn)
+    recorder = Recorder(f"gridfuse-{config.name}", path=rrd, spawn=args.spawn)
     try:
         summary = run_pipeline(asm, recorder, progress=sys.stderr)
     finally:

@@ -197,8 +197,23 @@ class Runner:
         self.rec.set_step(self.counters.steps)
         for name, grid in self.asm.fusion.maps().items():
             self.rec.log_map(name, grid)
-        labels = self.asm.decision.decide(self.asm.fusion.global_map)
+        global_map = self.asm.fusion.global_map
+        labels = self.asm.decision.decide(global_map)
         self.rec.log_decision("global", labels, self.asm.geometry)
+        counts = np.bincount(labels.ravel(), minlength=3)
+        self.rec.log_scalars(
+            {
+                "observed_cells": float(global_map.observed.sum()),
+                "cells/empty": float(counts[0]),
+                "cells/occupied": float(counts[1]),
+                "cells/unknown": float(counts[2]),
+                "beams": float(self.counters.beams),
+                "cell_updates": float(self.counters.cell_updates),
+                "drops": float(self.asm.drops.total),
+            }
+        )
+        for event in self.asm.vehicle.events():
+            self.rec.log_text("WARN", event)
         self.counters.recorded_steps += 1
 
     def _log_static(self) -> None:
@@ -215,7 +230,13 @@ class Runner:
             mount = s.mounting()
             if mount is not None:
                 self.rec.log_sensor_mounting(s.name, *mount)
-        self.rec.send_blueprint()
+        self.rec.send_blueprint(map_names=tuple(self.asm.fusion.maps()))
+        cfg = self.asm.config
+        self.rec.log_text(
+            "INFO",
+            f"pipeline {cfg.name}: fusion {cfg.fusion.kind} ({cfg.fusion.rasterizer}, "
+            f"{cfg.fusion.rule}), decision {cfg.decision.kind}, seed {cfg.run.seed}",
+        )
 
     def _finish(self, t0: float) -> RunSummary:
         end = self.duration_ns

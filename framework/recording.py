@@ -1,0 +1,407 @@
+"""Everything gridfuse logs to rerun, under stable entity paths (table: docs/recording.md).
+
+One method per data source; paths mirror the frame tree (``world/vehicle/<sensor>/mount`` is in
+the vehicle frame, as ``world/vehicle`` carries the pose). Calibration and the world are static.
+Every call logs whole arrays, never one ``log`` per cell or beam.
+
+All 2D content shares one metric space, ``world`` (metres, +y up). A static y flip on ``world``
+makes the 2D view (rooted at ``/``) show +y up; views rooted at ``/world`` see true coordinates.
+Grid images carry a translation + scale transform so one pixel is one cell (rows need no flip);
+``rr.GridMap`` reads its top row first, so its rows are flipped. Time: ``sim_time`` (duration,
+exact ns) and ``step`` (sequence); rerun keeps the current time per thread.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Sequence
+from pathlib import Path
+from types import TracebackType
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from framework.decisions import EMPTY, LABEL_NAMES, OCCUPIED, UNKNOWN
+from framework.geometry import Pose2D
+from framework.grid import GridGeometry, OccupancyGrid
+from framework.recording_readback import footer_error, read_entity_rows
+
+__all__ = [
+    "LABEL_EMPTY",
+    "LABEL_OCCUPIED",
+    "LABEL_UNKNOWN",
+    "Recorder",
+    "footer_error",
+    "read_entity_rows",
+]
+
+LABEL_EMPTY, LABEL_OCCUPIED, LABEL_UNKNOWN = int(EMPTY), int(OCCUPIED), int(UNKNOWN)
+
+SIM_TIME = "sim_time"
+STEP = "step"
+WORLD = "world"
+MAPS = "world/maps"
+OBJECTS = "world/objects"
+GROUND_TRUTH = "world/ground_truth"
+VEHICLE = "world/vehicle"
+FOOTPRINT = "world/vehicle/footprint"
+EVENTS = "log/events"
+
+UNKNOWN_GREY = 128  # probability image value of never-observed cells
+RVIZ_UNKNOWN = 255  # GridMap value of never-observed cells (-1 as int8, as ROS / RViz)
+MOUNT_ARROW_M = 0.1
+_NAME = re.compile(r"[A-Za-z0-9_.\-]+")
+_LEVELS = {"warning": "WARN", "fatal": "CRITICAL"}
+_VIRIDIS = np.array(
+    [[68, 1, 84], [59, 82, 139], [33, 145, 140], [94, 201, 98], [253, 231, 37]], np.float64
+)
+_LABEL_COLORS = {
+    LABEL_EMPTY: (255, 255, 255),
+    LABEL_OCCUPIED: (0, 0, 0),
+    LABEL_UNKNOWN: (128, 128, 128),
+}
+_ANNOTATIONS = [rr.AnnotationInfo(i, LABEL_NAMES[i], c) for i, c in _LABEL_COLORS.items()]
+
+
+def sensor_path(sensor: str, leaf: str) -> str:
+    """``world/sensors/<sensor>/<leaf>`` (world-frame sensor view data)."""
+    return f"world/sensors/{_name(sensor)}/{leaf}"
+
+
+def map_path(name: str, leaf: str | None = None) -> str:
+    """``world/maps/<name>`` (the GridMap) or ``world/maps/<name>/<leaf>``."""
+    base = f"{MAPS}/{_name(name)}"
+    return base if leaf is None else f"{base}/{leaf}"
+
+
+def _name(name: str) -> str:
+    if not _NAME.fullmatch(name):
+        raise ValueError(f"name {name!r} must match [A-Za-z0-9_.-]+ to be an entity path part")
+    return name
+
+
+def _metric_path(key: str) -> str:
+    for part in key.split("/"):
+        _name(part)
+    return f"metrics/{key}"
+
+
+def _pixel_transform(geometry: GridGeometry) -> rr.Transform3D:
+    """Places an image of the grid so that one pixel covers one cell, in metres."""
+    res = geometry.resolution_m
+    return rr.Transform3D(
+        translation=[geometry.origin_x_m, geometry.origin_y_m, 0.0], scale=[res, res, 1.0]
+    )
+
+
+def _check_shape(array: np.ndarray, geometry: GridGeometry, what: str) -> np.ndarray:
+    a = np.asarray(array)
+    if a.shape != geometry.shape:
+        raise ValueError(f"{what} has shape {a.shape}, the grid is {geometry.shape}")
+    return a
+
+
+def _colormap(values: np.ndarray) -> np.ndarray:
+    """Viridis RGB (uint8, ``(n, 3)``) of values already scaled to [0, 1]."""
+    t = np.clip(np.nan_to_num(values, nan=0.0), 0.0, 1.0) * (len(_VIRIDIS) - 1)
+    stops = np.arange(len(_VIRIDIS))
+    rgb = [np.interp(t, stops, _VIRIDIS[:, c]) for c in range(3)]
+    return np.rint(np.stack(rgb, axis=-1)).astype(np.uint8)
+
+
+def occupancy_percent(grid: OccupancyGrid) -> np.ndarray:
+    """P(occ) as uint8 0..100, 255 where never observed, rows as stored (``[iy, ix]``)."""
+    occ = np.rint(grid.probabilities() * 100.0).astype(np.uint8)
+    occ[~grid.observed] = RVIZ_UNKNOWN
+    return occ
+
+
+def probability_grey(grid: OccupancyGrid) -> np.ndarray:
+    """``255 * (1 - P(occ))`` as uint8: empty white, occupied black, unobserved mid grey."""
+    grey = np.rint(255.0 * (1.0 - grid.probabilities())).astype(np.uint8)
+    grey[~grid.observed] = UNKNOWN_GREY
+    return grey
+
+
+def _open_sinks(rec: rr.RecordingStream, path: Path | None, spawn: bool) -> None:
+    """Attach a file sink and/or a freshly spawned viewer; file errors name the path."""
+    if spawn:  # the viewer process only; sinks are attached below, all at once
+        rr.spawn(connect=False, recording=rec)
+    if path is None:
+        rec.set_sinks(rr.GrpcSink())
+        return
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise OSError(f"cannot create the directory for recording {path}: {e}") from e
+    try:
+        if spawn:
+            rec.set_sinks(rr.FileSink(str(path)), rr.GrpcSink())
+        else:
+            rec.save(path)
+    except RuntimeError as e:
+        raise OSError(f"cannot open recording file {path} for writing: {e}") from e
+
+
+class Recorder:
+    """Writes one gridfuse run to rerun (an .rrd file, a spawned viewer, or nothing).
+
+    ``path`` saves to that file (parent directories are created); ``spawn`` also starts a
+    viewer (only when asked: never in tests). With neither the recorder is disabled and every
+    method is a cheap no-op (``--no-record``). Uses its own ``rr.RecordingStream``, never the
+    global one, so recorders can run side by side.
+    """
+
+    def __init__(
+        self,
+        app_id: str,
+        *,
+        path: str | Path | None,
+        spawn: bool = False,
+        recording_id: str | None = None,
+    ) -> None:
+        self.path: Path | None = Path(path) if path is not None else None
+        self.enabled: bool = self.path is not None or spawn
+        self.write_error: str | None = None
+        self._rec: rr.RecordingStream | None = None
+        self._map_names: list[str] = []
+        self._series_named: set[str] = set()
+        self._footprint: tuple[float, float] | None = None
+        if not self.enabled:
+            return
+        rec = rr.RecordingStream(app_id, recording_id=recording_id)
+        _open_sinks(rec, self.path, spawn)
+        self._rec = rec
+        rec.log(WORLD, rr.Transform3D(scale=[1.0, -1.0, 1.0]), static=True)
+        rec.log(WORLD, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        rec.log(MAPS, rr.AnnotationContext(_ANNOTATIONS), static=True)
+
+    # -- time ---------------------------------------------------------------------------
+
+    def set_time(self, stamp_ns: int) -> None:
+        """Set ``sim_time`` (duration timeline) to ``stamp_ns`` nanoseconds, exactly."""
+        if self._rec is not None:
+            self._rec.set_time(SIM_TIME, duration=np.timedelta64(int(stamp_ns), "ns"))
+
+    def set_step(self, step: int) -> None:
+        """Set the ``step`` sequence timeline (fusion cycle number)."""
+        if self._rec is not None:
+            self._rec.set_time(STEP, sequence=int(step))
+
+    # -- static world and calibration -----------------------------------------------------
+
+    def log_world(
+        self,
+        outlines: list[np.ndarray],
+        truth: np.ndarray | None,
+        geometry: GridGeometry | None,
+    ) -> None:
+        """Static: obstacle outlines (``(n, 2)`` metres each, drawn as given: repeat the first
+        vertex to close a polygon) and, if given, the ground-truth grid (bool or P(occ) in
+        [0, 1], shape ``geometry.shape``) as a grey image, occupied dark."""
+        if self._rec is None:
+            return
+        if truth is not None and geometry is None:
+            raise ValueError("log_world: a ground-truth grid needs its geometry to be placed")
+        strips = [np.asarray(o, np.float64).reshape(-1, 2) for o in outlines]
+        self._rec.log(OBJECTS, rr.LineStrips2D(strips, colors=(200, 60, 60)), static=True)
+        if truth is None or geometry is None:
+            return
+        occ = _check_shape(truth, geometry, "ground truth").astype(np.float64)
+        grey = np.rint(255.0 * (1.0 - np.clip(occ, 0.0, 1.0))).astype(np.uint8)
+        image = rr.Image(grey, color_model="L", draw_order=-20.0)
+        self._rec.log(GROUND_TRUTH, _pixel_transform(geometry), image, static=True)
+
+    def log_sensor_mounting(
+        self, sensor: str, origins_m: np.ndarray, angles_rad: np.ndarray
+    ) -> None:
+        """Static, vehicle frame: element positions ``(n, 2)`` metres and boresight angles
+        ``(n,)`` radians of ``sensor``, as points labelled by element index plus arrows."""
+        if self._rec is None:
+            return
+        origins = np.asarray(origins_m, np.float64).reshape(-1, 2)
+        angles = np.asarray(angles_rad, np.float64).reshape(-1)
+        vectors = MOUNT_ARROW_M * np.stack([np.cos(angles), np.sin(angles)], axis=-1)
+        labels = [str(i) for i in range(len(origins))]
+        points = rr.Points2D(origins, labels=labels, show_labels=False, colors=(30, 120, 220))
+        arrows = rr.Arrows2D(origins=origins, vectors=vectors, colors=(30, 120, 220))
+        self._rec.log(f"{VEHICLE}/{_name(sensor)}/mount", points, arrows, static=True)
+
+    # -- per tick -------------------------------------------------------------------------
+
+    def log_vehicle_pose(
+        self, pose: Pose2D, footprint_m: tuple[float, float] | None = None
+    ) -> None:
+        """``world/vehicle`` pose (metres, radians CCW); children follow it. ``footprint_m``
+        (length along heading, width) is drawn as a box centred on the vehicle origin."""
+        if self._rec is None:
+            return
+        rotation = rr.RotationAxisAngle(axis=[0.0, 0.0, 1.0], radians=float(pose.theta))
+        self._rec.log(
+            VEHICLE,
+            rr.Transform3D(translation=[pose.x, pose.y, 0.0], rotation_axis_angle=rotation),
+        )
+        if footprint_m is not None and tuple(footprint_m) != self._footprint:
+            self._footprint = (float(footprint_m[0]), float(footprint_m[1]))
+            box = rr.Boxes2D(centers=[[0.0, 0.0]], sizes=[self._footprint], colors=(90, 90, 90))
+            self._rec.log(FOOTPRINT, box, static=True)
+
+    def log_raw(self, sensor: str, values: np.ndarray) -> None:
+        """``raw/<sensor>``: one scalar series per channel, all channels in one call."""
+        if self._rec is None:
+            return
+        path = f"raw/{_name(sensor)}"
+        vals = np.asarray(values, np.float64).reshape(-1)
+        if path not in self._series_named:
+            self._series_named.add(path)
+            names = [f"{sensor}[{i}]" for i in range(len(vals))]
+            self._rec.log(path, rr.SeriesLines(names=names), static=True)
+        self._rec.log(path, rr.Scalars(vals))
+
+    def log_sensor_view(
+        self,
+        sensor: str,
+        origins_world: np.ndarray,
+        angles_world: np.ndarray,
+        ranges_m: np.ndarray,
+        valid: np.ndarray,
+    ) -> None:
+        """World frame: beams origin -> origin + range (invalid ones dim, non-finite ranges
+        not drawn) under ``.../beams`` and the valid hits under ``.../hits``."""
+        if self._rec is None:
+            return
+        origins = np.asarray(origins_world, np.float64).reshape(-1, 2)
+        angles = np.asarray(angles_world, np.float64).reshape(-1)
+        ranges = np.asarray(ranges_m, np.float64).reshape(-1)
+        ok = np.asarray(valid, bool).reshape(-1)
+        drawn = np.isfinite(ranges)
+        ends = origins + ranges[:, None] * np.stack([np.cos(angles), np.sin(angles)], axis=-1)
+        colors = np.where(ok[:, None], [[255, 150, 0, 255]], [[150, 150, 150, 90]])
+        strips = np.stack([origins, ends], axis=1)[drawn]
+        beams = rr.LineStrips2D(strips, colors=colors[drawn].astype(np.uint8))
+        self._rec.log(sensor_path(sensor, "beams"), beams)
+        hits = rr.Points2D(ends[drawn & ok], colors=(255, 60, 0), radii=-2.0)
+        self._rec.log(sensor_path(sensor, "hits"), hits)
+
+    def log_beam_windows(
+        self,
+        sensor: str,
+        cell_centers_world: np.ndarray,
+        masses: np.ndarray,
+        resolution_m: float,
+    ) -> None:
+        """``.../pdf``: sensor-model mass per window cell (centres ``(m, 2)`` metres) as
+        points of radius 0.45 cell, viridis colour of mass / max mass, plus a ``mass`` column."""
+        if self._rec is None:
+            return
+        centers = np.asarray(cell_centers_world, np.float64).reshape(-1, 2)
+        mass = np.asarray(masses, np.float64).reshape(-1)
+        top = float(np.nanmax(mass)) if mass.size else 0.0
+        colors = _colormap(mass / top if top > 0 else mass)
+        points = rr.Points2D(centers, radii=0.45 * resolution_m, colors=colors, draw_order=5.0)
+        self._rec.log(sensor_path(sensor, "pdf"), points, rr.AnyValues(mass=mass))
+
+    def log_map(self, name: str, grid: OccupancyGrid) -> None:
+        """``world/maps/<name>``: GridMap of P(occ) 0..100 (255 unknown, RViz colours), and
+        ``.../probability``: image ``255 * (1 - P)`` (unobserved 128), one row each per call."""
+        if self._rec is None:
+            return
+        geo = grid.geometry
+        if name not in self._map_names:
+            self._map_names.append(_name(name))
+        occ = np.ascontiguousarray(np.flipud(occupancy_percent(grid)))  # GridMap: top row first
+        fmt = rr.components.ImageFormat(
+            width=geo.width, height=geo.height, color_model="L", channel_datatype="U8"
+        )
+        gridmap = rr.GridMap(
+            data=occ.tobytes(),
+            format=fmt,
+            cell_size=geo.resolution_m,
+            translation=[geo.origin_x_m, geo.origin_y_m, 0.0],
+            colormap=rr.components.Colormap.RvizMap,
+        )
+        self._rec.log(map_path(name), gridmap)
+        image = rr.Image(probability_grey(grid), color_model="L", draw_order=-10.0)
+        self._rec.log(map_path(name, "probability"), _pixel_transform(geo), image)
+
+    def log_decision(self, name: str, labels: np.ndarray, geometry: GridGeometry) -> None:
+        """``world/maps/<name>/decision``: LABEL_* per cell as a segmentation image (empty
+        white, occupied black, unknown grey via the static AnnotationContext on world/maps)."""
+        if self._rec is None:
+            return
+        lab = _check_shape(labels, geometry, "decision labels").astype(np.uint8)
+        image = rr.SegmentationImage(lab, draw_order=-5.0)
+        self._rec.log(map_path(name, "decision"), _pixel_transform(geometry), image)
+
+    def log_scalars(self, values: dict[str, float]) -> None:
+        """``metrics/<key>`` scalars (keys may contain ``/``); one log call per key."""
+        if self._rec is None:
+            return
+        for key, value in values.items():
+            self._rec.log(_metric_path(key), rr.Scalars(float(value)))
+
+    def log_text(self, level: str, text: str) -> None:
+        """``log/events``: a text line; level like ``info``, ``warning``, ``error``."""
+        if self._rec is None:
+            return
+        lvl = _LEVELS.get(level.lower(), level.upper())
+        self._rec.log(EVENTS, rr.TextLog(text, level=lvl))
+
+    # -- viewer layout and lifetime ----------------------------------------------------------
+
+    def send_blueprint(self, map_names: Sequence[str] = ()) -> None:
+        """Open on a 2D view of the world (+y up) with a 3D GridMap tab, beside time series of
+        ``metrics/`` and ``raw/`` and the event log. Maps already logged, plus ``map_names``,
+        are kept out of the views they would clutter."""
+        if self._rec is None:
+            return
+        names = list(dict.fromkeys([*self._map_names, *map_names]))
+        self._rec.send_blueprint(blueprint(names))
+
+    def close(self) -> None:
+        """Flush and disconnect; afterwards the file is complete. Idempotent. Sets
+        ``write_error`` if the file lacks its footer (e.g. the disk filled up), or without a
+        file if the viewer stream failed."""
+        rec, self._rec = self._rec, None
+        if rec is None:
+            return
+        viewer_error = None
+        try:
+            rec.flush()
+        except RuntimeError as e:  # a spawned viewer that went away; the file sink is unaffected
+            viewer_error = f"viewer stream failed: {e}"
+        rec.disconnect()
+        self.write_error = footer_error(self.path) if self.path is not None else viewer_error
+
+    def __enter__(self) -> Recorder:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+
+def blueprint(map_names: Sequence[str] = ()) -> rrb.Blueprint:
+    """The gridfuse layout. The 2D view is rooted at ``/`` so the y flip on ``world`` applies
+    and hides the GridMaps (3D-only); the 3D view, rooted at ``/world``, hides the rasters."""
+    hide_gridmaps = [f"- /{map_path(n)}" for n in map_names]
+    hide_rasters = [
+        f"- /{map_path(n, leaf)}" for n in map_names for leaf in ("probability", "decision")
+    ]
+    view2d = rrb.Spatial2DView(name="world", origin="/", contents=["+ /world/**", *hide_gridmaps])
+    view3d = rrb.Spatial3DView(
+        name="world 3D (GridMap)",
+        origin="/world",
+        contents=["+ /world/**", f"- /{GROUND_TRUTH}", *hide_rasters],
+    )
+    plots = rrb.Vertical(
+        rrb.TimeSeriesView(name="metrics", origin="/metrics"),
+        rrb.TimeSeriesView(name="raw", origin="/raw"),
+        rrb.TextLogView(name="events", origin="/log"),
+    )
+    return rrb.Blueprint(rrb.Horizontal(rrb.Tabs(view2d, view3d), plots, column_shares=[3, 2]))
