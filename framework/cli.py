@@ -7,7 +7,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from framework.plugin_manager import Plugins, load_plugins
+from framework.plugin_manager import PluginLoadError, Plugins, load_plugins
 
 
 def _load(strict: bool) -> Plugins:
@@ -29,7 +29,7 @@ def _read_config(path: str, plugins: Plugins):  # type: ignore[no-untyped-def]
 
 
 def cmd_validate(args: argparse.Namespace) -> int:
-    config = _read_config(args.pipeline, _load(args.strict_plugins))
+    config = _read_config(args.pipeline, args.plugins)
     if config is None:
         return 2
     print(f"{args.pipeline}: ok (pipeline {config.name!r}, {len(config.sensors)} sensors)")
@@ -42,7 +42,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     from framework.recording import Recorder
     from framework.runner import run_pipeline
 
-    plugins = _load(args.strict_plugins)
+    plugins: Plugins = args.plugins
     config = _read_config(args.pipeline, plugins)
     if config is None:
         return 2
@@ -69,7 +69,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def cmd_plugins(args: argparse.Namespace) -> int:
-    plugins = _load(args.strict_plugins)
+    plugins: Plugins = args.plugins
     provided = plugins.registry.provided_by()
     for name in sorted(plugins.names()):
         kinds = provided.get(name, {})
@@ -80,7 +80,7 @@ def cmd_plugins(args: argparse.Namespace) -> int:
     return 1 if plugins.failures and args.strict_plugins else 0
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(plugins: Plugins | None = None) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="gridfuse", description=__doc__)
     parser.add_argument(
         "--strict-plugins", action="store_true", help="fail if any plugin fails to load"
@@ -100,11 +100,24 @@ def build_parser() -> argparse.ArgumentParser:
     val.set_defaults(func=cmd_validate)
     plug = sub.add_parser("plugins", help="list the plugins found and the kinds they provide")
     plug.set_defaults(func=cmd_plugins)
+    if plugins is not None:
+        for command in plugins.registry.commands.commands():
+            p = sub.add_parser(command.name, help=command.help)
+            command.configure(p)
+            p.set_defaults(func=command.run)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    argv = list(sys.argv[1:] if argv is None else argv)
+    strict = "--strict-plugins" in argv
+    try:
+        plugins = _load(strict)  # plugin commands must exist before parsing
+    except PluginLoadError as exc:
+        print(f"gridfuse: {exc}", file=sys.stderr)
+        return 2
+    args = build_parser(plugins).parse_args(argv)
+    args.plugins = plugins
     return int(args.func(args))
 
 

@@ -16,7 +16,7 @@ hookspec = pluggy.HookspecMarker(PROJECT)
 hookimpl = pluggy.HookimplMarker(PROJECT)
 
 if TYPE_CHECKING:
-    from framework.registry import KindRegistry
+    from framework.registry import CommandRegistry, KindRegistry
 
 
 @hookspec
@@ -52,7 +52,18 @@ def gridfuse_register_decision_rules(registry: KindRegistry[Any]) -> None:
     """
 
 
+@hookspec
+def gridfuse_register_commands(registry: CommandRegistry) -> None:
+    """Add ``gridfuse`` subcommands (``framework.registry.Command``: name, help, configure,
+    run), e.g. a device emulator or a calibration tool.
+
+    ``registry``: the command registry; call ``registry.add(Command(...))``. Called once at
+    start-up, before the command line is parsed.
+    """
+
+
 HOOKS_BY_CATEGORY = {
+    "commands": "gridfuse_register_commands",
     "sensors": "gridfuse_register_sensors",
     "vehicles": "gridfuse_register_vehicles",
     "fusion": "gridfuse_register_fusion_strategies",

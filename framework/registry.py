@@ -7,6 +7,9 @@ config can never import a module or construct an arbitrary class.
 
 from __future__ import annotations
 
+import argparse
+from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Annotated, Any, Generic, TypeVar, Union
 
 from pydantic import BaseModel, Field
@@ -75,17 +78,61 @@ class KindRegistry(Generic[T]):
         return len(self._items)
 
 
+@dataclass(frozen=True)
+class Command:
+    """A ``gridfuse`` subcommand contributed by a plugin: ``configure(parser)`` adds its
+    arguments, ``run(args)`` does the work and returns the exit code."""
+
+    name: str
+    help: str
+    configure: Callable[[argparse.ArgumentParser], None]
+    run: Callable[[argparse.Namespace], int]
+
+
+class CommandRegistry:
+    """Plugin-provided subcommands (``gridfuse emulate ...``, ``gridfuse calibrate``)."""
+
+    RESERVED = frozenset({"run", "validate", "plugins"})
+
+    def __init__(self) -> None:
+        self._items: dict[str, Command] = {}
+        self._owners: dict[str, str] = {}
+        self.current_plugin = "<unknown>"
+
+    def add(self, command: Command) -> None:
+        if command.name in self.RESERVED or command.name in self._items:
+            owner = self._owners.get(command.name, "gridfuse")
+            raise DuplicateKindError(
+                f"command {command.name!r} is provided by both {owner!r} "
+                f"and plugin {self.current_plugin!r}"
+            )
+        self._items[command.name] = command
+        self._owners[command.name] = self.current_plugin
+
+    def commands(self) -> list[Command]:
+        return [self._items[k] for k in sorted(self._items)]
+
+    def owner(self, name: str) -> str:
+        return self._owners[name]
+
+    def __len__(self) -> int:
+        return len(self._items)
+
+
 class Registry:
     """Every category of pluggable component, filled by the ``gridfuse_register_*`` hooks."""
 
     def __init__(self) -> None:
+        self.commands = CommandRegistry()
         self.sensors: KindRegistry[Any] = KindRegistry("sensor")
         self.vehicles: KindRegistry[Any] = KindRegistry("vehicle")
         self.fusion: KindRegistry[Any] = KindRegistry("fusion")
         self.decisions: KindRegistry[Any] = KindRegistry("decision")
 
-    def categories(self) -> dict[str, KindRegistry[Any]]:
+    def categories(self) -> dict[str, Any]:
+        """Every registry by category name (the keys of ``HOOKS_BY_CATEGORY``)."""
         return {
+            "commands": self.commands,
             "sensors": self.sensors,
             "vehicles": self.vehicles,
             "fusion": self.fusion,
@@ -100,6 +147,7 @@ class Registry:
         """``{plugin: {category: [kinds]}}`` for ``gridfuse plugins``."""
         out: dict[str, dict[str, list[str]]] = {}
         for cat, reg in self.categories().items():
-            for kind in reg.kinds():
-                out.setdefault(reg.owner(kind), {}).setdefault(cat, []).append(kind)
+            names = [c.name for c in reg.commands()] if cat == "commands" else reg.kinds()
+            for name in names:
+                out.setdefault(reg.owner(name), {}).setdefault(cat, []).append(name)
         return out

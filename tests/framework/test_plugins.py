@@ -15,6 +15,7 @@ from pydantic import Field
 from framework import hookspecs, plugin_manager
 from framework.hookspecs import hookimpl
 from framework.plugin_manager import PluginLoadError, load_plugins
+from framework.registry import Command
 from framework.sensors import TOPIC_RANGE, LogicalSensor, SensorConfig
 
 
@@ -127,6 +128,32 @@ def test_every_hook_is_documented_and_exercised():
     for name in specs:
         doc = inspect.getdoc(getattr(hookspecs, name)) or ""
         assert "registry" in doc and "Called" in doc, name
-    plugins = load_plugins(strict=True)
+    plugins = load_plugins(strict=True, extra=[("cmd", CommandPlugin())])
     for category, reg in plugins.registry.categories().items():
         assert len(reg) > 0, f"no plugin implements the hook for {category}"
+
+
+class CommandPlugin:
+    @hookimpl
+    def gridfuse_register_commands(self, registry: Any) -> None:
+        def configure(parser: Any) -> None:
+            parser.add_argument("--times", type=int, default=1)
+
+        def run(args: Any) -> int:
+            print("hello " * args.times)
+            return 7
+
+        registry.add(Command("hello", "say hello", configure, run))
+
+
+def test_a_plugin_command_becomes_a_subcommand(monkeypatch, capsys):
+    from framework import cli
+
+    real = cli.load_plugins
+    monkeypatch.setattr(
+        cli, "load_plugins", lambda strict: real(strict=strict, extra=[("cmd", CommandPlugin())])
+    )
+    assert cli.main(["hello", "--times", "2"]) == 7
+    assert capsys.readouterr().out.strip() == "hello hello"
+    assert cli.main(["plugins"]) == 0
+    assert "commands: hello" in capsys.readouterr().out
