@@ -59,8 +59,8 @@ def assemble(config: PipelineBase, registry: Registry, config_path: Path) -> Ass
         world = load_world(config_dir / config.world)
     vehicle = registry.vehicles.get(config.vehicle.kind)(config.vehicle)  # type: ignore[attr-defined]
     geometry = grid_geometry(config)
-    sensors, models = _build_sensors(config, registry, world, vehicle, geometry, config_dir)
     drops = DropCounter()
+    sensors, models = _build_sensors(config, registry, world, vehicle, geometry, config_dir, drops)
     g = config.grid
 
     def make_grid() -> OccupancyGrid:
@@ -81,6 +81,7 @@ def _build_sensors(
     vehicle: Vehicle,
     geometry: GridGeometry,
     config_dir: Path,
+    drops: DropCounter,
 ) -> tuple[list[LogicalSensor], dict[str, RangeSensorModel]]:
     sensors: list[LogicalSensor] = []
     models: dict[str, RangeSensorModel] = {}
@@ -91,6 +92,8 @@ def _build_sensors(
             rng=sensor_rng(config.run.seed, scfg.name),
             grid_resolution_m=geometry.resolution_m,
             config_dir=config_dir,
+            drops=drops,
+            seed=zlib.crc32(f"{config.run.seed}/{scfg.name}".encode()),
         )
         try:
             sensor = registry.sensors.get(scfg.kind)(scfg, context)

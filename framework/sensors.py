@@ -14,13 +14,14 @@ from __future__ import annotations
 
 from abc import ABC
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
+from framework.blackboard import DropCounter
 from framework.geometry import Pose2D
 from framework.observations import Observation, seconds_to_ns
 from framework.sensor_models import RangeSensorModel
@@ -48,13 +49,17 @@ class SensorConfig(BaseModel):
 @dataclass
 class SensorContext:
     """What a sensor may use: the simulated world (None on hardware), the vehicle's true pose
-    (simulation only), a seeded random generator of its own, the grid size and config folder."""
+    (simulation only), a seeded random generator of its own (and the seed it came from), the
+    grid size, the config folder, and the run's drop counter (readings a sensor refuses to
+    post are counted there with their reason)."""
 
     world: World | None
     true_pose: Callable[[int], Pose2D]
     rng: np.random.Generator
     grid_resolution_m: float
     config_dir: Path
+    drops: DropCounter = field(default_factory=DropCounter)
+    seed: int = 0
 
 
 class LogicalSensor(ABC):
