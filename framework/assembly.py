@@ -93,6 +93,7 @@ def _build_sensors(
             grid_resolution_m=geometry.resolution_m,
             config_dir=config_dir,
             drops=drops,
+            vehicle=vehicle,
             seed=zlib.crc32(f"{config.run.seed}/{scfg.name}".encode()),
         )
         try:

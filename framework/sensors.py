@@ -28,6 +28,7 @@ from framework.sensor_models import RangeSensorModel
 
 if TYPE_CHECKING:
     from framework.sim.world import World
+    from framework.vehicles import Vehicle
 
 TOPIC_RANGE, TOPIC_POSE, TOPIC_RAW = "range", "pose", "raw"
 Posting = tuple[str, Observation]
@@ -50,8 +51,9 @@ class SensorConfig(BaseModel):
 class SensorContext:
     """What a sensor may use: the simulated world (None on hardware), the vehicle's true pose
     (simulation only), a seeded random generator of its own (and the seed it came from), the
-    grid size, the config folder, and the run's drop counter (readings a sensor refuses to
-    post are counted there with their reason)."""
+    grid size, the config folder, the run's drop counter (readings a sensor refuses to post
+    are counted there with their reason) and, in simulation, the vehicle itself (its true
+    ``state``, for encoders)."""
 
     world: World | None
     true_pose: Callable[[int], Pose2D]
@@ -60,6 +62,7 @@ class SensorContext:
     config_dir: Path
     drops: DropCounter = field(default_factory=DropCounter)
     seed: int = 0
+    vehicle: Vehicle | None = None
 
 
 class LogicalSensor(ABC):

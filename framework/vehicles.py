@@ -7,11 +7,26 @@ world from that pose, while the fusion only ever sees the pose the pose sensors 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from dataclasses import dataclass
 from typing import Any, ClassVar, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
 from framework.geometry import Pose2D
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleState:
+    """The true state of a simulated vehicle at ``stamp_ns``: ``pose`` (world), ``speed_m_s``
+    (signed, along the heading), ``steering_rad`` (front-wheel angle, 0 = straight, positive
+    left) and ``wheel_travel_m`` (signed distance the driven wheels have rolled since the
+    start: what a wheel encoder integrates)."""
+
+    stamp_ns: int
+    pose: Pose2D
+    speed_m_s: float = 0.0
+    steering_rad: float = 0.0
+    wheel_travel_m: float = 0.0
 
 
 class Vehicle(ABC):
@@ -31,6 +46,10 @@ class Vehicle(ABC):
     @abstractmethod
     def true_pose(self, stamp_ns: int) -> Pose2D:
         """The true pose at ``stamp_ns`` (at or before the time advanced to)."""
+
+    def state(self, stamp_ns: int) -> VehicleState:
+        """The true state at ``stamp_ns``; vehicles that move override it."""
+        return VehicleState(stamp_ns, self.true_pose(stamp_ns))
 
     def events(self) -> list[str]:
         """Events since the last call (collisions, ...), for the log."""
