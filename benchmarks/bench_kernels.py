@@ -1,0 +1,115 @@
+"""Benchmark of the ray update kernels (``framework.beam_update.apply_beams``), one thread.
+
+Workload: the Appendix C global map (250 x 200 cells of 0.1 m), 50 seeded poses inside it
+(kept 5.5 m from the border so every beam stays in the grid), one 360-beam scan of 5 m
+range per pose (readings 1-30 cm short of 5 m), the 9-bin Gaussian-ish pdf of the thesis's
+simulation (3.4.5) with q = 0.1 m, centred on the reading. Each rasterizer x rule variant is
+warmed up (compiled), then all 50 scans are applied, ``REPETITIONS`` times on a reset grid;
+the median counts (the best is recorded too). Two workloads: one ``apply_beams`` call per
+scan (what a pipeline does, Python overhead included), and the 50 scans as one batch (the
+kernel alone). Cell updates are those ``apply_beams`` reports (free plus window cells).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from framework.beam_update import RASTERIZERS, UPDATE_RULES, BeamBatch, apply_beams
+from framework.grid import GridGeometry, OccupancyGrid
+
+GEOMETRY = GridGeometry(0.1, 250, 200)
+N_POSES = 50
+BEAMS_PER_SCAN = 360
+RANGE_M = 5.0
+BIN_M = 0.1
+MODEL = np.array([0.01, 0.04, 0.1, 0.2, 0.3, 0.2, 0.1, 0.04, 0.01])
+REPETITIONS = 15
+SEED = 1994
+
+
+def make_scans(seed: int = SEED) -> list[BeamBatch]:
+    """One :class:`BeamBatch` per pose; built once, outside the timed region."""
+    rng = np.random.default_rng(seed)
+    w, h = GEOMETRY.extent_m
+    margin = RANGE_M + 0.5
+    n_bins = MODEL.shape[0]
+    scans = []
+    for _ in range(N_POSES):
+        xy = rng.uniform([margin, margin], [w - margin, h - margin])
+        heading = rng.uniform(-np.pi, np.pi)
+        angles = heading + np.linspace(0.0, 2 * np.pi, BEAMS_PER_SCAN, endpoint=False)
+        readings = RANGE_M - rng.uniform(0.01, 0.3, BEAMS_PER_SCAN)
+        scans.append(
+            BeamBatch(
+                origins_m=np.tile(xy, (BEAMS_PER_SCAN, 1)),
+                angles_rad=angles,
+                window_start_m=readings - 0.5 * n_bins * BIN_M,
+                masses=np.tile(MODEL, (BEAMS_PER_SCAN, 1)),
+                n_bins=np.full(BEAMS_PER_SCAN, n_bins, np.int32),
+                bin_width_m=BIN_M,
+            )
+        )
+    return scans
+
+
+def one_batch(scans: list[BeamBatch]) -> BeamBatch:
+    return BeamBatch(
+        np.concatenate([s.origins_m for s in scans]),
+        np.concatenate([s.angles_rad for s in scans]),
+        np.concatenate([s.window_start_m for s in scans]),
+        np.concatenate([s.masses for s in scans]),
+        np.concatenate([s.n_bins for s in scans]),
+        scans[0].bin_width_m,
+    )
+
+
+def _time(batches: list[BeamBatch], rasterizer: str, rule: str) -> tuple[float, float, int]:
+    grid = OccupancyGrid(GEOMETRY)
+    apply_beams(grid, batches[0], rasterizer=rasterizer, rule=rule)  # compile or load cache
+    times, updates = [], 0
+    for _ in range(REPETITIONS):
+        grid.reset()
+        t0 = time.perf_counter()
+        updates = 0
+        for batch in batches:
+            updates += apply_beams(grid, batch, rasterizer=rasterizer, rule=rule)
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times)), float(np.min(times)), updates
+
+
+def run() -> list[dict]:
+    """Time every rasterizer x rule on both workloads; the rows of ``results.json``."""
+    scans = make_scans()
+    n_beams = sum(len(s) for s in scans)
+    workloads = {
+        f"{N_POSES} scans x {BEAMS_PER_SCAN} beams, 5 m, 250x200 grid, one call per scan": scans,
+        f"{N_POSES} scans x {BEAMS_PER_SCAN} beams, 5 m, 250x200 grid, one batch": [
+            one_batch(scans)
+        ],
+    }
+    rows = []
+    for name, batches in workloads.items():
+        for rule in UPDATE_RULES:
+            for rasterizer in RASTERIZERS:
+                seconds, best, updates = _time(batches, rasterizer, rule)
+                rows.append(
+                    {
+                        "workload": name,
+                        "variant": f"{rule}/{rasterizer}",
+                        "beams_per_s": n_beams / seconds,
+                        "cell_updates_per_s": updates / seconds,
+                        # the machine is shared: the fastest repetition shows the kernel
+                        "cell_updates_per_s_best": updates / best,
+                        "cell_updates": updates,
+                        "seconds_median": seconds,
+                        "repetitions": REPETITIONS,
+                    }
+                )
+    return rows
+
+
+if __name__ == "__main__":
+    for row in run():
+        print(row)

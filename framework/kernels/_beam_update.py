@@ -1,0 +1,368 @@
+"""Batched beam updates of a log-odds occupancy grid (thesis 3.3.2, 3.4.5, Appendix C).
+
+Private numba kernels behind :mod:`framework.beam_update`, which checks every argument.
+Grids are flat (``log_odds.reshape(-1)``, cell ``(ix, iy)`` at ``iy * width + ix``). Per
+beam, in continuous cell coordinates (distances ``t`` in cells along the beam):
+
+1. free cells, whose whole chord lies before the window start ``uw`` (:mod:`._traverse`);
+2. window cells and their surface masses ``m_c`` from a rasterizer: ``exhaustive``
+   integrates the piecewise-constant pdf over each chord, ``center_point`` gives each bin's
+   whole mass to the cell holding its centre;
+3. an update rule on the window cells: ``bayes`` adds ``logit(p_c)`` of the occupancy
+   transform ``p_c = 0.5 m_c + 0.5 cum_c``, ``thesis`` is Appendix C's ``computePostDistr``.
+
+Beams are applied in batch order, each seeing the updates of the previous ones. The batch
+kernel is compiled without the numba runtime (``_nrt=False``): with it, the reference counts
+of the arrays handed to the inlined walkers cost a quarter of the time in atomic increments.
+Scratch buffers therefore come from the caller. Window cells live in ``win = (cell, m,
+last)``: flat cell indices, surface masses and (centre point) the last bin of each cell.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from pathlib import Path
+
+import numpy as np
+from numba import njit
+
+from framework.kernels import _traverse
+from framework.kernels._traverse import (
+    CHORD_EPS,
+    MODE_ADD,
+    MODE_RECORD,
+    MODE_SET,
+    clamp,
+    fixed_point_bits,
+    free_cells_all,
+    ray_advance,
+    ray_start,
+)
+
+EXHAUSTIVE = 0
+CENTER_POINT = 1
+BAYES = 0
+THESIS = 1
+
+FREE_TOL = 1e-9
+"""A cell is free when its exit lies at most this many cells past the window start."""
+
+THESIS_MIN_EVIDENCE = 1e-4
+"""Appendix C's guard against division by zero (``if(sum < 10e-5) sum = 10e-5``)."""
+
+# numba's cache keys a kernel on its own file only; the kernels below inline _traverse, so
+# they close over a digest of its source and recompile when it changes.
+_TRAVERSE_STAMP = int(hashlib.sha256(Path(_traverse.__file__).read_bytes()).hexdigest()[:12], 16)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _logit_clipped(p, pmin, pmax):
+    """Log-odds of ``p`` clipped to ``[pmin, pmax]``: finite even for p = 0 or 1."""
+    p = clamp(p, pmin, pmax)
+    return math.log(p / (1.0 - p))
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _cdf(s, cum, masses, b, n, qc):
+    """Cumulative surface mass ``F(s)`` at ``s`` cells past the window start (beam ``b``)."""
+    if s <= 0.0:
+        return 0.0
+    x = s / qc
+    k = int(x)
+    if k >= n:
+        return cum[n]
+    return cum[k] + (x - k) * masses[b, k]
+
+
+@njit(cache=True, nogil=True, inline="always")
+def exhaustive_walk(masses, b, n, qc, uw, cum, win, width, height, ray, state, t1):
+    """Thesis exhaustive method (fig. 3.29): continue the walk over the window ``[uw, uw +
+    n*qc]`` (``t1`` its end clipped to the grid); each cell gets ``F(exit) - F(entry)``, so
+    the masses telescope to the pdf mass inside the grid. Returns the number of cells."""
+    out_f, out_m, _ = win
+    te, ix, iy, tmx, tmy = state
+    cum[0] = 0.0
+    for k in range(n):
+        cum[k + 1] = cum[k] + masses[b, k]
+    t_end = uw + n * qc
+    f_prev = _cdf(te - uw, cum, masses, b, n, qc)
+    k = 0
+    while te < t1:
+        tx = min(tmx, tmy)
+        tc = min(tx, t1)
+        if tc - te > CHORD_EPS and k < out_f.shape[0]:
+            f = cum[n] if tc >= t_end else _cdf(tc - uw, cum, masses, b, n, qc)
+            out_f[k] = iy * width + ix
+            out_m[k] = f - f_prev
+            f_prev = f
+            k += 1
+        ix, iy, tmx, tmy = ray_advance(ray, tx, ix, iy, tmx, tmy)
+        te = tx
+        if ix < 0 or iy < 0 or ix >= width or iy >= height:
+            break
+    return k
+
+
+@njit(cache=True, nogil=True, inline="always")
+def center_point_cells(n, qc, uw, ray, win, width, height):
+    """Thesis centre-point method (fig. 3.31): bin ``j``'s whole mass goes to the cell holding
+    its centre ``uw + (j + 0.5) * qc``; consecutive bins in one cell form one entry, cells
+    outside the grid are skipped. Fills ``win``'s cells and last bins (masses come from
+    :func:`group_masses`). Returns ``(k, first)``: the number of cells and the first bin
+    inside the grid. The merge is integer-only: a float select compiles to a branch, and
+    whether a bin opens a new cell is unpredictable."""
+    cx, cy, dx, dy = ray[0], ray[1], ray[2], ray[3]
+    out_f, _, out_last = win
+    k = -1  # the entry being filled
+    prev = -1
+    first = n
+    for j in range(n):
+        u = uw + (j + 0.5) * qc
+        ix = int(math.floor(cx + u * dx))
+        iy = int(math.floor(cy + u * dy))
+        if ix < 0 or iy < 0 or ix >= width or iy >= height:
+            prev = -1
+            continue
+        f = iy * width + ix
+        first = min(first, j)
+        k += int(f != prev)
+        out_f[k] = f
+        out_last[k] = j
+        prev = f
+    return k + 1, first
+
+
+@njit(cache=True, nogil=True, inline="always")
+def group_masses(masses, b, first, k, win):
+    """``win``'s masses: the summed mass (in bin order) of the bins of each centre cell."""
+    _, out_m, out_last = win
+    a = first
+    for c in range(k):
+        e = out_last[c]
+        m = 0.0
+        for j in range(a, e + 1):
+            m += masses[b, j]
+        out_m[c] = m
+        a = e + 1
+
+
+@njit(cache=True, nogil=True, _nrt=False)
+def _bayes_increments(masses, k, pmin, pmax, inc):
+    """``inc[c] = logit(clip(0.5 m_c + 0.5 cum_c))`` with ``cum_c`` the running sum of the
+    ``k`` window masses. Out of line: each ``log`` call clobbers every vector register, so
+    inside the big beam loop it spilled the whole beam state."""
+    cum = 0.0
+    for c in range(k):
+        m = masses[c]
+        cum += m
+        inc[c] = _logit_clipped(0.5 * m + 0.5 * cum, pmin, pmax)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _bayes_direct(lo, obs, width, win, k, pmin, pmax, lmin, lmax, inc):
+    """Cell-wise binary Bayes (3.19) in log-odds: ``L_c += logit(p_c)``, clamped."""
+    out_f, out_m, _ = win
+    _bayes_increments(out_m, k, pmin, pmax, inc)
+    for c in range(k):
+        f = out_f[c]
+        lo[f] = clamp(lo[f] + inc[c], lmin, lmax)
+        obs[f] = True
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _memo_for_row(masses, b, n, memo):
+    """Make the increment memo describe beam ``b``'s pdf: a no-op when it equals the last
+    one (a scan usually shares one sensor model), else reset it."""
+    _, valid, row, cum, memo_n = memo
+    same = memo_n[0] == n
+    j = 0
+    while same and j < n:
+        same = masses[b, j] == row[j]
+        j += 1
+    if same:
+        return
+    cum[0] = 0.0
+    for j in range(n):
+        row[j] = masses[b, j]
+        cum[j + 1] = cum[j] + masses[b, j]
+    valid[:] = 0
+    memo_n[0] = n
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _bayes_center_memo(lo, obs, width, win, k, masses, b, n, pmin, pmax, lmin, lmax, memo):
+    """``bayes`` after ``center_point`` when no bin was cut off before the grid: cell ``c``
+    holds bins ``a..e``, so ``m_c`` (their sum in bin order) and ``cum_c`` (the prefix sum of
+    the bins up to ``e``) and therefore its increment depend on ``(a, e)`` and the pdf only.
+    Increments are memoised per ``(a, e)``: a scan pays a few logarithms, not one per cell.
+    ``memo = (inc, valid, row, cum, n)``, keyed ``a * len(row) + e``."""
+    _memo_for_row(masses, b, n, memo)
+    memo_inc, memo_valid, memo_row, memo_cum, _ = memo
+    out_f, _, out_last = win
+    stride = memo_row.shape[0]
+    a = 0
+    for c in range(k):
+        e = out_last[c]
+        key = a * stride + e
+        if memo_valid[key] == 0:
+            m = 0.0
+            for j in range(a, e + 1):
+                m += masses[b, j]
+            memo_inc[key] = _logit_clipped(0.5 * m + 0.5 * memo_cum[e + 1], pmin, pmax)
+            memo_valid[key] = 1
+        f = out_f[c]
+        lo[f] = clamp(lo[f] + memo_inc[key], lmin, lmax)
+        obs[f] = True
+        a = e + 1
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _thesis_rule(lo, obs, width, win, k, pmin, pmax, lmin, lmax, post):
+    """Appendix C ``computePostDistr``: posterior ``P_c m_c`` of the window cells (every prior
+    read before any write, as ``setPriorDistr`` does), normalised with the ``1e-4`` guard,
+    occupancy transform of the posterior, written over the cells."""
+    out_f, out_m, _ = win
+    s = 0.0
+    for c in range(k):
+        prior = 1.0 / (1.0 + math.exp(-float(lo[out_f[c]])))
+        post[c] = prior * out_m[c]
+        s += post[c]
+    s = max(s, THESIS_MIN_EVIDENCE)
+    cum = 0.0
+    for c in range(k):
+        f = out_f[c]
+        q = post[c] / s
+        cum += q
+        lo[f] = clamp(_logit_clipped(0.5 * q + 0.5 * cum, pmin, pmax), lmin, lmax)
+        obs[f] = True
+
+
+def window_capacity(max_bins: int, qc: float, width: int, height: int) -> int:
+    """Upper bound on the window cells of one beam: a segment of ``L`` cells crosses at most
+    ``L (|dx| + |dy|) + 3 <= 1.5 L + 3`` cells, never more than ``width + height``."""
+    bound = min(float(width + height), 1.5 * max_bins * qc + 3.0)
+    return max(max_bins, int(bound)) + 1
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _beam_frame(ox, oy, res, bin_width, x, y, angle, window_start, n, rasterizer):
+    """Beam in cell coordinates: ``(cx, cy, dx, dy, uw, qc, u_free, t_hi)``; the walk goes to
+    the window end (``exhaustive``) or just past the free limit (``center_point``). Free
+    cells end at the window start (``exhaustive``) or at the first bin centre
+    (``center_point``: a cell the beam leaves before bin 0's centre holds no centre, gets no
+    mass, and is free space in front of the surface, as Appendix C's sampling makes it)."""
+    qc = bin_width / res
+    uw = window_start / res
+    u_free = uw + FREE_TOL if rasterizer == EXHAUSTIVE else uw + 0.5 * qc + FREE_TOL
+    t_hi = uw + n * qc if rasterizer == EXHAUSTIVE else u_free
+    return (x - ox) / res, (y - oy) / res, math.cos(angle), math.sin(angle), uw, qc, u_free, t_hi
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _split_scratch(fs, ks, max_bins):
+    """Views of the caller's scratch: ``(win, post, cum, memo)``. Layout, with ``cap =
+    window_capacity(...)`` and ``mb = max_bins + 1``: ``fs`` float64 ``[m, post, cum: cap
+    each | memo inc: mb^2 | memo row, memo cum: mb each]``, ``ks`` int64 ``[cell, (unused),
+    last: cap each | memo valid: mb^2 | memo n: 1]``."""
+    mb = max_bins + 1
+    cap = (fs.shape[0] - mb * mb - 2 * mb) // 3
+    fm = 3 * cap + mb * mb
+    km = 3 * cap + mb * mb
+    win = (ks[:cap], fs[:cap], ks[2 * cap : 3 * cap])
+    memo = (fs[3 * cap : fm], ks[3 * cap : km], fs[fm : fm + mb], fs[fm + mb :], ks[km:])
+    return win, fs[cap : 2 * cap], fs[2 * cap : 3 * cap], memo
+
+
+def _make_kernels(stamp):
+    """Build the batch kernels; ``stamp`` only enters their cache key (see above)."""
+
+    @njit(cache=True, nogil=True, _nrt=False)
+    def apply_beams_kernel(log_odds, observed, origins, angles, window_start, masses, n_bins,
+                           ox, oy, res, bin_width, free_value, pmin, pmax, lmin, lmax,
+                           rasterizer, rule, fs, ks):  # fmt: skip
+        """Apply every beam in order to the grid ``log_odds``/``observed`` (2-D, C order);
+        returns the number of cell updates. ``free_value`` is
+        ``logit(clip(free_probability))``; ``fs``/``ks`` are scratch (:func:`_split_scratch`)."""
+        if stamp < 0:
+            return -1
+        height, width = log_odds.shape
+        lo = log_odds.reshape(width * height)
+        obs = observed.reshape(width * height)
+        win, post, cum, memo = _split_scratch(fs, ks, masses.shape[1])
+        memo[4][0] = -1
+        bits = fixed_point_bits(width, height)
+        # free cells in float32, the grid's own precision: the column loop needs no
+        # conversions (two float32 summed and rounded once give the float64 sum rounded)
+        mode = MODE_ADD if rule == BAYES else MODE_SET
+        value = np.float32(free_value if rule == BAYES else clamp(free_value, lmin, lmax))
+        target = (lo, obs, mode, value, np.float32(lmin), np.float32(lmax), ks[:0], ks[:0],
+                  width, height)  # fmt: skip
+        total = 0
+        for b in range(angles.shape[0]):
+            n = n_bins[b]
+            cx, cy, dx, dy, uw, qc, u_free, t_hi = _beam_frame(
+                ox, oy, res, bin_width, origins[b, 0], origins[b, 1], angles[b],
+                window_start[b], n, rasterizer)  # fmt: skip
+            t1, ray, state = ray_start(cx, cy, dx, dy, 0.0, t_hi, width, height)
+            inside = state[0] < t1
+            if inside:
+                nf, inside, state = free_cells_all(target, ray, state, t1, bits, u_free)
+                total += nf
+            k = 0
+            first = 0
+            if rasterizer == CENTER_POINT:
+                k, first = center_point_cells(n, qc, uw, ray, win, width, height)
+                if rule == THESIS or first > 0:
+                    group_masses(masses, b, first, k, win)
+            elif inside:
+                k = exhaustive_walk(masses, b, n, qc, uw, cum, win, width, height, ray, state,
+                                    t1)  # fmt: skip
+            total += k
+            if rule == THESIS:
+                _thesis_rule(lo, obs, width, win, k, pmin, pmax, lmin, lmax, post)
+            elif rasterizer == CENTER_POINT and first == 0:
+                _bayes_center_memo(lo, obs, width, win, k, masses, b, n, pmin, pmax, lmin,
+                                   lmax, memo)  # fmt: skip
+            else:
+                _bayes_direct(lo, obs, width, win, k, pmin, pmax, lmin, lmax, post)
+        return total
+
+    @njit(cache=True, nogil=True, _nrt=False)
+    def rasterize_one(ox, oy, res, width, height, x, y, angle, window_start, masses, n,
+                      bin_width, rasterizer, want_window, out_ix, out_iy, out_f, out_m,
+                      out_last, cum, dummy_lo, dummy_obs):  # fmt: skip
+        """One beam (``masses`` of shape ``(1, >= n)``), no grid written: the window cells
+        and masses (``want_window``) or the free cells, from the walkers of the batch kernel.
+        ``out_*`` need ``width + height + n + 2`` entries, ``cum`` ``n + 1``."""
+        if stamp < 0:
+            return -1
+        cx, cy, dx, dy, uw, qc, u_free, t_hi = _beam_frame(
+            ox, oy, res, bin_width, x, y, angle, window_start, n, rasterizer)  # fmt: skip
+        t1, ray, state = ray_start(cx, cy, dx, dy, 0.0, t_hi, width, height)
+        win = (out_f, out_m, out_last)
+        nf = 0
+        inside = state[0] < t1
+        if inside:
+            zero = np.float32(0.0)
+            target = (dummy_lo, dummy_obs, MODE_RECORD, zero, zero, zero, out_ix, out_iy,
+                      width, height)  # fmt: skip
+            nf, inside, state = free_cells_all(
+                target, ray, state, t1, fixed_point_bits(width, height), u_free)  # fmt: skip
+        if not want_window:
+            return nf
+        k = 0
+        if rasterizer == CENTER_POINT:
+            k, first = center_point_cells(n, qc, uw, ray, win, width, height)
+            group_masses(masses, 0, first, k, win)
+        elif inside:
+            k = exhaustive_walk(masses, 0, n, qc, uw, cum, win, width, height, ray, state, t1)
+        for c in range(k):
+            out_ix[c] = out_f[c] % width
+            out_iy[c] = out_f[c] // width
+        return k
+
+    return apply_beams_kernel, rasterize_one
+
+
+apply_beams_kernel, rasterize_one = _make_kernels(_TRAVERSE_STAMP)
