@@ -164,8 +164,8 @@ class SensorCalibration:
     """One sensor's calibration points: ``raw`` (500 ns units) -> ``distance_m``, increasing.
 
     Also holds what the conversions need: the PCHIP knot slopes and the lookup table
-    (``lut_raw``: entry positions, 64 counts apart between the pinned end points;
-    ``lut_m``: their ranges).
+    (``lut_raw``: entry positions, every 64 counts plus the calibration points; ``lut_m``:
+    their ranges).
     """
 
     name: str
@@ -192,7 +192,9 @@ class SensorCalibration:
         slopes = pchip_slopes(raw, dist)
         step = self.lut_step_raw
         inner = step * np.arange(math.floor(raw[0] / step) + 1, math.ceil(raw[-1] / step))
-        lut_raw = np.concatenate(([raw[0]], inner[inner < raw[-1]], [raw[-1]]))
+        # entries every `step` counts, plus the calibration points themselves, so that the
+        # table's own raw values return the table's own distances exactly
+        lut_raw = np.unique(np.concatenate((raw, inner[inner < raw[-1]])))
         for name, value in (
             ("raw", raw),
             ("distance_m", dist),
@@ -207,9 +209,10 @@ class SensorCalibration:
         return pchip_eval(self.raw, self.distance_m, self.slopes, raw)
 
     def lookup(self, raw: np.ndarray) -> np.ndarray:
-        """LUT range (m) of in-table raw readings: ``raw // step`` indexes the entries."""
-        step = self.lut_step_raw
-        j = np.floor(raw / step) - math.floor(self.raw[0] / step)
+        """LUT range (m) of in-table raw readings, linear between the two entries around
+        ``raw`` (``raw // step`` picks the 32 us block; a calibration point inside the block
+        is an entry too)."""
+        j = np.searchsorted(self.lut_raw, raw, side="right") - 1
         j = np.clip(j, 0, len(self.lut_raw) - 2).astype(np.intp)
         left, right = self.lut_raw[j], self.lut_raw[j + 1]
         frac = (raw - left) / (right - left)

@@ -86,8 +86,7 @@ def test_table_raws_give_table_distances(table, s):
     np.testing.assert_allclose(rng, METRES, rtol=0, atol=1e-9)
     rng, status = table.lookup_table(s, RAW[:, s].astype(np.int64))
     assert np.all(status == STATUS_OK)
-    # up to 4 m (13 ft); 14-16 ft: see test_lut_beyond_4m_misses_1cm_...
-    assert np.max(np.abs(rng - METRES)[METRES <= 4.0]) < 0.01
+    np.testing.assert_allclose(rng, METRES, rtol=0, atol=1e-9)  # the points are entries
 
 
 def test_pchip_slopes_by_hand():
@@ -129,39 +128,35 @@ def test_lut_agrees_with_interpolation_within_1cm_up_to_4m(table, s):
 def test_lut_beyond_4m_misses_1cm_because_of_its_64_count_step(table):
     """Not loosened silently: with entries 32 us apart the far end cannot make 1 cm.
 
-    From 14 ft on the table's points are closer than one LUT step (s3: 29 counts from 14 to
-    15 ft, s8: 28 from 15 to 16), so a chord over one 64-count step cuts across the bend of
-    the curve. Measured maximum: 10.4 cm (s3 at 4.28 m), under half of Table 3.1's 0.22 m
-    standard deviation at 4.8 m. An 8-count step makes 1 cm everywhere, showing that the
-    step, not the LUT code, is the limit.
+    From 14 ft on the curve bends within less than one LUT step (s3: 29 counts from 14 to
+    15 ft, s8: 28 from 15 to 16), so a chord over a step cuts across the bend, even with
+    the calibration points themselves as entries. Measured maximum: 4.6 cm (s3), a fifth of
+    Table 3.1's 0.22 m standard deviation at 4.8 m (without the points as entries: 10.4 cm).
+    An 8-count step makes 1 cm everywhere, showing that the step, not the code, is the limit.
     """
     worst = {s: _lut_error(table, s)[1].max() for s in range(8)}
     print(
         "\nmax |LUT - PCHIP| per sensor, m:",
         {f"s{s + 1}": round(float(e), 4) for s, e in worst.items()},
     )
-    assert 0.01 < max(worst.values()) < 0.105
+    assert 0.01 < max(worst.values()) < 0.05
     assert max(worst, key=worst.get) == 2  # s3, whose 14-15 ft step is 29 counts
     assert worst[0] < 0.01  # s1 never has two points closer than 56 counts
-    # at the table's own 14 ft point, s3's LUT reads 10.3 cm long
-    at_knots = np.abs(table.lookup_table(2, RAW[:, 2])[0] - METRES)
-    assert int(np.argmax(at_knots)) == 13 and 0.1 < at_knots.max() < 0.105
     fine = default_calibration(lut_step_raw=8)
     assert max(_lut_error(fine, s)[1].max() for s in range(8)) < 0.01
-    for s in range(8):
-        assert np.max(np.abs(fine.lookup_table(s, RAW[:, s])[0] - METRES)) < 0.01
 
 
 def test_lut_index_is_raw_div_64_and_a_floor_lookup_would_be_far_off(table):
     cal = table.sensor("s8")
-    inner = cal.lut_raw[1:-1]
-    assert np.all(inner % 64 == 0) and np.all(np.diff(inner) == 64)
+    grid = np.setdiff1d(cal.lut_raw, cal.raw)
+    assert np.all(grid % 64 == 0) and np.all(np.diff(grid) == 64)  # every 32 us
+    assert set(cal.raw) <= set(cal.lut_raw)  # the calibration points are entries too
     assert (cal.lut_raw[0], cal.lut_raw[-1]) == (878, 9914)  # ends pinned to the table
     # what "raw as index" alone (no interpolation between entries) would return:
     raw = sweep(cal)
-    j = np.floor(raw / 64).astype(int) - 878 // 64
-    floor_err = np.abs(cal.lut_m[np.clip(j, 0, len(cal.lut_m) - 1)] - table.interpolate(7, raw)[0])
-    assert 0.4 < floor_err.max() < 0.6
+    j = np.searchsorted(cal.lut_raw, raw, side="right") - 1  # the entry at or below raw
+    floor_err = np.abs(cal.lut_m[j] - table.interpolate(7, raw)[0])
+    assert 0.25 < floor_err.max() < 0.35  # with the calibration points as entries
 
 
 @pytest.mark.parametrize("method", ["lookup_table", "interpolate"])
