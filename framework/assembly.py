@@ -58,6 +58,8 @@ def assemble(config: PipelineBase, registry: Registry, config_path: Path) -> Ass
 
         world = load_world(config_dir / config.world)
     vehicle = registry.vehicles.get(config.vehicle.kind)(config.vehicle)  # type: ignore[attr-defined]
+    if world is not None:
+        vehicle.bind_world(world)
     geometry = grid_geometry(config)
     drops = DropCounter()
     sensors, models = _build_sensors(config, registry, world, vehicle, geometry, config_dir, drops)

@@ -231,10 +231,14 @@ class Recorder:
     # -- per tick -------------------------------------------------------------------------
 
     def log_vehicle_pose(
-        self, pose: Pose2D, footprint_m: tuple[float, float] | None = None
+        self,
+        pose: Pose2D,
+        footprint_m: tuple[float, float] | None = None,
+        footprint_center_m: tuple[float, float] = (0.0, 0.0),
     ) -> None:
         """``world/vehicle`` pose (metres, radians CCW); children follow it. ``footprint_m``
-        (length along heading, width) is drawn as a box centred on the vehicle origin."""
+        (length along heading, width) is drawn as a box centred on ``footprint_center_m``
+        in the vehicle frame (e.g. ahead of a rear-axle origin)."""
         if self._rec is None:
             return
         rotation = rr.RotationAxisAngle(axis=[0.0, 0.0, 1.0], radians=float(pose.theta))
@@ -242,9 +246,12 @@ class Recorder:
             VEHICLE,
             rr.Transform3D(translation=[pose.x, pose.y, 0.0], rotation_axis_angle=rotation),
         )
-        if footprint_m is not None and tuple(footprint_m) != self._footprint:
-            self._footprint = (float(footprint_m[0]), float(footprint_m[1]))
-            box = rr.Boxes2D(centers=[[0.0, 0.0]], sizes=[self._footprint], colors=(90, 90, 90))
+        key = None if footprint_m is None else (*map(float, footprint_m), *footprint_center_m)
+        if key is not None and key != self._footprint:
+            self._footprint = key
+            box = rr.Boxes2D(
+                centers=[list(footprint_center_m)], sizes=[key[:2]], colors=(90, 90, 90)
+            )
             self._rec.log(FOOTPRINT, box, static=True)
 
     def log_raw(self, sensor: str, values: np.ndarray) -> None:

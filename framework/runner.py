@@ -59,6 +59,7 @@ class Runner:
             self.board.add_topic(topic)
         self.poses = PoseTrack(max_extrapolation_ns=seconds_to_ns(run.pose_hold_s), drops=asm.drops)
         self.counters = _Counters()
+        self.events: list[str] = []
         self.profiles: dict[str, RadialProfile] = {}
         report = asm.config.report.radial_profile
         self._snapshots = sorted(
@@ -87,6 +88,7 @@ class Runner:
             self._take_snapshots_before(stamp)
             self.clock.advance_to(stamp)
             self.asm.vehicle.advance_to(stamp)
+            self._vehicle_events(stamp)
             while schedule and schedule[0][0] == stamp:
                 _, order, sensor = heapq.heappop(schedule)
                 self._post_all(sensor.poll(stamp))
@@ -131,7 +133,9 @@ class Runner:
                     if self.asm.config.recording.raw:
                         self.rec.log_raw(obs.source, obs.values)
                 elif topic == TOPIC_POSE and isinstance(obs, PoseObservation):
-                    self.rec.log_vehicle_pose(obs.pose, self.asm.vehicle.footprint_m)
+                    self.rec.log_vehicle_pose(
+                        obs.pose, self.asm.vehicle.footprint_m, self.asm.vehicle.footprint_center_m
+                    )
                 for consumer in self._consumers.get(topic, []):
                     self._post_all(consumer.consume(topic, obs))  # type: ignore[arg-type]
             # observations posted by consumers are released in the same step
@@ -212,9 +216,13 @@ class Runner:
                 "drops": float(self.asm.drops.total),
             }
         )
-        for event in self.asm.vehicle.events():
-            self.rec.log_text("WARN", event)
         self.counters.recorded_steps += 1
+
+    def _vehicle_events(self, stamp_ns: int) -> None:
+        for event in self.asm.vehicle.events():
+            self.events.append(event)
+            self.rec.set_time(stamp_ns)
+            self.rec.log_text("WARN", event)
 
     def _log_static(self) -> None:
         if not self.rec.enabled:

@@ -30,6 +30,7 @@ class RunSummary:
     sim_s: float
     metrics: dict[str, Any] = field(default_factory=dict)
     sensors: dict[str, dict[str, int]] = field(default_factory=dict)
+    events: list[str] = field(default_factory=list)
 
     @property
     def realtime_factor(self) -> float:
@@ -65,6 +66,7 @@ class RunSummary:
             sim_s=runner.duration_ns * 1e-9,
             metrics=metrics,
             sensors={s.name: s.counters() for s in asm.sensors if s.counters()},
+            events=list(runner.events),
         )
 
     def as_dict(self) -> dict[str, Any]:
@@ -81,6 +83,7 @@ class RunSummary:
             "realtime_factor": self.realtime_factor,
             "metrics": self.metrics,
             "sensors": self.sensors,
+            "events": self.events,
         }
 
     def write_json(self, path: str | Path) -> None:
@@ -109,6 +112,7 @@ class RunSummary:
             f"decision ({dec.get('rule')}): empty {dec.get('empty')}, "
             f"occupied {dec.get('occupied')}, unknown {dec.get('unknown')}"
         )
+        lines.extend(f"event            {e}" for e in self.events)
         lines.extend(_format_profiles(self.metrics.get("radial_profile")))
         return "\n".join(lines)
 

@@ -35,6 +35,12 @@ class Vehicle(ABC):
     kind: ClassVar[str]
     Config: ClassVar[type[BaseModel]]
     footprint_m: tuple[float, float] | None = None
+    """(length, width) in metres, for drawing; None: not drawn."""
+    footprint_center_m: tuple[float, float] = (0.0, 0.0)
+    """Centre of the footprint box in the vehicle frame (x forward, y left), metres."""
+
+    def bind_world(self, world: Any) -> None:  # noqa: B027 - optional hook
+        """Called once with the simulated world (collisions); the default ignores it."""
 
     def __init__(self, config: Any) -> None:
         self.config = config
