@@ -296,7 +296,5 @@ def free_cells(
     (``exhaustive``), or before its first bin centre ``window_start_m + bin_width_m / 2``
     (``center_point``; ``bin_width_m`` defaults to the grid resolution)."""
     q = geometry.resolution_m if bin_width_m is None else bin_width_m
-    cells, _ = _one_beam(
-        geometry, origin_m, angle_rad, window_start_m, None, q, rasterizer, False
-    )
+    cells, _ = _one_beam(geometry, origin_m, angle_rad, window_start_m, None, q, rasterizer, False)
     return cells

@@ -1,8 +1,9 @@
 """The core plugin: registered through the ``gridfuse.plugins`` entry point like any other.
 
-Provides the ``global_grid`` fusion strategy, the ``map``/``band``/``threshold`` decision
-rules, the ``static`` vehicle and the ``true_pose`` sensor (ground-truth localisation of a
-simulated vehicle: the pose track when dead reckoning is not part of the experiment).
+Provides the ``global_grid`` and ``opinion_pool`` fusion strategies, the ``map``, ``band``
+and ``threshold`` decision rules, the ``static`` vehicle and the ``true_pose`` sensor
+(ground-truth localisation of a simulated vehicle: the pose track when dead reckoning is not
+part of the experiment).
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from pydantic import Field
 
 from framework.decisions import BUILTIN_DECISION_RULES
 from framework.fusion.global_grid import GlobalGridFusion
+from framework.fusion.opinion_pool import OpinionPoolFusion
 from framework.hookspecs import hookimpl
 from framework.observations import PoseObservation
 from framework.sensors import TOPIC_POSE, LogicalSensor, Posting, SensorConfig
@@ -58,6 +60,7 @@ def gridfuse_register_vehicles(registry: Any) -> None:
 @hookimpl
 def gridfuse_register_fusion_strategies(registry: Any) -> None:
     registry.add(GlobalGridFusion)
+    registry.add(OpinionPoolFusion)
 
 
 @hookimpl

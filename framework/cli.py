@@ -1,4 +1,5 @@
-"""The ``gridfuse`` command line: ``run``, ``validate`` and ``plugins``."""
+"""The ``gridfuse`` command line: ``run``, ``validate``, ``plugins``, ``compare``, and the
+subcommands plugins add (``emulate``, ``calibrate``)."""
 
 from __future__ import annotations
 
@@ -59,7 +60,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         recorder.close()
     print(summary.format())
     if rrd is not None:
-        print(f"recording        {rrd}  (open with: rerun {rrd})")
+        print(f"recording        {rrd}  (open with: .venv/bin/rerun {rrd})")
     if args.json:
         summary.write_json(args.json)
     if args.png:
@@ -100,6 +101,13 @@ def build_parser(plugins: Plugins | None = None) -> argparse.ArgumentParser:
     val.set_defaults(func=cmd_validate)
     plug = sub.add_parser("plugins", help="list the plugins found and the kinds they provide")
     plug.set_defaults(func=cmd_plugins)
+    from framework import compare
+
+    cmp = sub.add_parser(
+        "compare", help="run pipelines on identical raw data, metrics side by side"
+    )
+    compare.configure(cmp)
+    cmp.set_defaults(func=compare.run)
     if plugins is not None:
         for command in plugins.registry.commands.commands():
             p = sub.add_parser(command.name, help=command.help)

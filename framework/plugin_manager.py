@@ -103,7 +103,9 @@ def _fill_registry(
         target = registry.categories()[category]
         for impl in getattr(pm.hook, hook_name).get_hookimpls():  # registration order
             registry.set_current_plugin(impl.plugin_name)
+            snap = registry.snapshot()
             try:
                 impl.function(registry=target)
             except Exception as exc:  # noqa: BLE001
+                registry.restore(snap)  # all of that hook's kinds, or none
                 _fail(failures, strict, impl.plugin_name, exc)

@@ -92,7 +92,7 @@ class Command:
 class CommandRegistry:
     """Plugin-provided subcommands (``gridfuse emulate ...``, ``gridfuse calibrate``)."""
 
-    RESERVED = frozenset({"run", "validate", "plugins"})
+    RESERVED = frozenset({"run", "validate", "plugins", "compare"})
 
     def __init__(self) -> None:
         self._items: dict[str, Command] = {}
@@ -142,6 +142,14 @@ class Registry:
     def set_current_plugin(self, name: str) -> None:
         for reg in self.categories().values():
             reg.current_plugin = name
+
+    def snapshot(self) -> list[tuple[dict[str, Any], dict[str, str]]]:
+        """The registered items of every category, to undo a hook that failed halfway."""
+        return [(dict(r._items), dict(r._owners)) for r in self.categories().values()]
+
+    def restore(self, snap: list[tuple[dict[str, Any], dict[str, str]]]) -> None:
+        for reg, (items, owners) in zip(self.categories().values(), snap, strict=True):
+            reg._items, reg._owners = items, owners
 
     def provided_by(self) -> dict[str, dict[str, list[str]]]:
         """``{plugin: {category: [kinds]}}`` for ``gridfuse plugins``."""

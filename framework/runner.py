@@ -7,6 +7,7 @@ from __future__ import annotations
 import heapq
 import sys
 import time
+from collections import deque
 from dataclasses import dataclass, field
 from typing import TextIO
 
@@ -23,7 +24,7 @@ from framework.observations import (
     RawReading,
     seconds_to_ns,
 )
-from framework.pose_track import PoseTrack, PoseUnavailable
+from framework.pose_track import PoseTrack
 from framework.recording import Recorder
 from framework.sensors import TOPIC_POSE, TOPIC_RANGE, TOPIC_RAW, LogicalSensor
 from framework.summary import RunSummary
@@ -60,6 +61,7 @@ class Runner:
         self.poses = PoseTrack(max_extrapolation_ns=seconds_to_ns(run.pose_hold_s), drops=asm.drops)
         self.counters = _Counters()
         self.events: list[str] = []
+        self._parked: deque[RangeObservation] = deque()  # views waiting for their pose
         self.profiles: dict[str, RadialProfile] = {}
         report = asm.config.report.radial_profile
         self._snapshots = sorted(
@@ -87,6 +89,7 @@ class Runner:
             stamp = schedule[0][0]
             self._take_snapshots_before(stamp)
             self.clock.advance_to(stamp)
+            self.rec.set_step(self.counters.steps)
             self.asm.vehicle.advance_to(stamp)
             self._vehicle_events(stamp)
             while schedule and schedule[0][0] == stamp:
@@ -110,17 +113,29 @@ class Runner:
         return sched
 
     def _watermark(self, now_ns: int) -> int:
-        mark = now_ns - self.board.latency_ns
-        last_pose = self.poses.last_stamp
-        if last_pose is None:
-            return -1
-        return min(mark, last_pose + self.poses.max_extrapolation_ns)
+        return now_ns - self.board.latency_ns
 
     def _post_all(self, postings: list[tuple[str, object]]) -> None:
         for topic, obs in postings:
-            if self.board.post(topic, obs) and topic == TOPIC_POSE:  # type: ignore[arg-type]
-                assert isinstance(obs, PoseObservation)
-                self.poses.add(obs.stamp_ns, obs.pose, obs.covariance)
+            if topic == TOPIC_POSE and isinstance(obs, PoseObservation):
+                self._accept_pose(obs)
+            else:
+                self.board.post(topic, obs)  # type: ignore[arg-type]
+
+    def _accept_pose(self, obs: PoseObservation) -> None:
+        """Poses go straight to the pose track, the pose topic's own time-ordered buffer
+        (it refuses and counts duplicate and out-of-order poses), so that views waiting
+        for a pose can be registered as soon as one arrives."""
+        self.counters.seen(TOPIC_POSE, obs.source)
+        if not self.poses.add(obs.stamp_ns, obs.pose, obs.covariance):
+            return
+        self.rec.set_time(obs.stamp_ns)
+        self.rec.log_vehicle_pose(
+            obs.pose, self.asm.vehicle.footprint_m, self.asm.vehicle.footprint_center_m
+        )
+        for consumer in self._consumers.get(TOPIC_POSE, []):
+            self._post_all(consumer.consume(TOPIC_POSE, obs))
+        self._fuse_parked()
 
     def _deliver(self, released: list[tuple[str, object]]) -> None:
         while released:
@@ -128,25 +143,39 @@ class Runner:
                 self.counters.seen(topic, obs.source)  # type: ignore[attr-defined]
                 self.rec.set_time(obs.stamp_ns)  # type: ignore[attr-defined]
                 if topic == TOPIC_RANGE and isinstance(obs, RangeObservation):
-                    self._fuse(obs)
+                    self._parked.append(obs)
+                    self._fuse_parked()
                 elif topic == TOPIC_RAW and isinstance(obs, RawReading):
                     if self.asm.config.recording.raw:
                         self.rec.log_raw(obs.source, obs.values)
-                elif topic == TOPIC_POSE and isinstance(obs, PoseObservation):
-                    self.rec.log_vehicle_pose(
-                        obs.pose, self.asm.vehicle.footprint_m, self.asm.vehicle.footprint_center_m
-                    )
                 for consumer in self._consumers.get(topic, []):
                     self._post_all(consumer.consume(topic, obs))  # type: ignore[arg-type]
             # observations posted by consumers are released in the same step
             released = self.board.release(self._watermark(self.clock.now_ns))
 
+    def _fuse_parked(self, final: bool = False) -> None:
+        """Fuse, in stamp order, the waiting views the pose track now covers; drop those it
+        can never cover (before its first pose, or, at the end of the run, after its last)."""
+        parked = self._parked
+        while parked:
+            obs = parked[0]
+            if self.poses.covers(obs.stamp_ns):
+                self._fuse(parked.popleft())
+            elif final or (
+                self.poses.first_stamp is not None
+                and obs.stamp_ns < self.poses.first_stamp - self.poses.max_extrapolation_ns
+            ):
+                parked.popleft()
+                self.asm.drops.add(obs.source, DropReason.NO_POSE.value, max(obs.n_beams, 1))
+            else:
+                break
+        while len(parked) > self.board.max_buffer:
+            obs = parked.popleft()
+            self.asm.drops.add(obs.source, "no_pose_overflow", max(obs.n_beams, 1))
+
     def _fuse(self, obs: RangeObservation) -> None:
-        try:
-            pose = self.poses.at(obs.stamp_ns)
-        except PoseUnavailable:
-            self.asm.drops.add(obs.source, DropReason.NO_POSE.value, max(obs.n_beams, 1))
-            return
+        pose = self.poses.at(obs.stamp_ns)
+        self.asm.fusion.set_pose_covariance(self.poses.covariance_at(obs.stamp_ns))
         step = self.asm.fusion.integrate(obs, pose)
         self.counters.beams += step.beams
         self.counters.cell_updates += step.cell_updates
@@ -198,7 +227,6 @@ class Runner:
         if not self.rec.enabled:
             return
         self.rec.set_time(stamp_ns)
-        self.rec.set_step(self.counters.steps)
         for name, grid in self.asm.fusion.maps().items():
             self.rec.log_map(name, grid)
         global_map = self.asm.fusion.global_map
@@ -248,13 +276,14 @@ class Runner:
 
     def _finish(self, t0: float) -> RunSummary:
         end = self.duration_ns
-        self._take_snapshots_before(end)
         self.clock.now_ns = max(self.clock.now_ns, end - 1)
         self._deliver(self.board.flush())
+        self._fuse_parked(final=True)
+        changed = self.asm.fusion.finish()
+        self._take_snapshots_before(end)
         self._profile("end")
-        if self.counters.steps % self.asm.config.recording.maps_every_n_steps != 0 or (
-            self.counters.recorded_steps == 0
-        ):
+        every = self.asm.config.recording.maps_every_n_steps
+        if changed or self.counters.steps % every != 0 or self.counters.recorded_steps == 0:
             self._record_maps(self.clock.now_ns)
         for s in self.asm.sensors:
             s.close()

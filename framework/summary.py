@@ -10,6 +10,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from framework.decisions import LABEL_NAMES
+from framework.map_quality import assembly_map_quality
+from framework.objects import find_objects
 
 if TYPE_CHECKING:
     from framework.runner import Runner
@@ -48,6 +50,19 @@ class RunSummary:
             },
             "observed_cells": int(asm.fusion.global_map.observed.sum()),
         }
+        quality = assembly_map_quality(asm, labels)
+        if quality is not None:
+            metrics["map_quality"] = quality.as_dict()
+        objects = find_objects(labels, asm.geometry)
+        metrics["objects"] = [
+            {
+                "centre_m": list(o.centre_m),
+                "size_m": list(o.size_m),
+                "angle_deg": o.angle_deg,
+                "area_m2": o.area_m2,
+            }
+            for o in objects
+        ]
         if runner.profiles:
             metrics["radial_profile"] = {
                 "rule": asm.config.fusion.rule,
@@ -112,6 +127,15 @@ class RunSummary:
             f"decision ({dec.get('rule')}): empty {dec.get('empty')}, "
             f"occupied {dec.get('occupied')}, unknown {dec.get('unknown')}"
         )
+        q = self.metrics.get("map_quality")
+        if q:
+            lines.append(
+                f"map quality      accuracy (observed) {q.get('accuracy_observed')}, "
+                f"coverage {q.get('coverage')}, cross-entropy {q.get('cross_entropy_observed')}"
+            )
+        for i, o in enumerate(self.metrics.get("objects", [])):
+            (x, y), (ln, wd) = o["centre_m"], o["size_m"]
+            lines.append(f"object {i:<9} at ({x:.2f}, {y:.2f}) m, {ln:.2f} x {wd:.2f} m")
         lines.extend(f"event            {e}" for e in self.events)
         lines.extend(_format_profiles(self.metrics.get("radial_profile")))
         return "\n".join(lines)

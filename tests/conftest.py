@@ -9,7 +9,13 @@ import pytest
 
 os.environ.setdefault("NUMBA_CACHE_DIR", str(Path(__file__).resolve().parents[1] / ".numba_cache"))
 
+from hypothesis import settings  # noqa: E402
+
 from framework.plugin_manager import Plugins, load_plugins  # noqa: E402
+
+# deterministic property tests: the same examples on every run and machine
+settings.register_profile("gridfuse", derandomize=True, deadline=None, print_blob=True)
+settings.load_profile("gridfuse")
 
 ROOT = Path(__file__).resolve().parents[1]
 PIPELINES = ROOT / "pipelines"

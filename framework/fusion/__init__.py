@@ -2,5 +2,6 @@
 
 from framework.fusion.base import FusionConfig, FusionStep, FusionStrategy
 from framework.fusion.global_grid import GlobalGridFusion
+from framework.fusion.opinion_pool import OpinionPoolFusion
 
-__all__ = ["FusionConfig", "FusionStep", "FusionStrategy", "GlobalGridFusion"]
+__all__ = ["FusionConfig", "FusionStep", "FusionStrategy", "GlobalGridFusion", "OpinionPoolFusion"]

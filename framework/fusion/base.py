@@ -81,6 +81,14 @@ class FusionStrategy(ABC):
     def maps(self) -> dict[str, OccupancyGrid]:
         """Every grid this strategy keeps, by name; ``"global"`` is the global map."""
 
+    def set_pose_covariance(self, covariance: np.ndarray | None) -> None:  # noqa: B027
+        """The pose covariance (3x3, x y theta) at the next view's stamp; for strategies that
+        blur by pose uncertainty (3.3.3 d). Called by the runner before each ``integrate``."""
+
+    def finish(self) -> bool:
+        """End of the run: compose what is still pending; True if the maps changed."""
+        return False
+
     @property
     def global_map(self) -> OccupancyGrid:
         return self.maps()["global"]

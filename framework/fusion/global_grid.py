@@ -44,10 +44,15 @@ class GlobalGridFusion(FusionStrategy):
         valid = np.asarray(obs.valid, dtype=bool)
         if not valid.all():
             self.drops.add(obs.source, "no_return", int((~valid).sum()))
+        ranges = np.asarray(obs.ranges_m, dtype=np.float64)
+        bad = valid & ~(np.isfinite(ranges) & (ranges >= 0.0))
+        if bad.any():  # a sensor's bug must not reach the grid, nor kill the run
+            self.drops.add(obs.source, "invalid_range", int(bad.sum()))
+            valid = valid & ~bad
         origins, angles = register_view(obs, pose)
         if not valid.any():
             return FusionStep(0, 0, origins, angles)
-        win = model.windows(np.asarray(obs.ranges_m)[valid])
+        win = model.windows(ranges[valid])
         batch = BeamBatch(
             origins_m=origins[valid],
             angles_rad=angles[valid],

@@ -33,7 +33,7 @@ from plugins.ir_pentax.mounting import (
     DIRECTIONS_DEG,
     direction_to_heading,
 )
-from plugins.ir_pentax.protocol import N_SENSORS, SensorStatus
+from plugins.ir_pentax.protocol import N_SENSORS, Mode, SensorStatus
 
 STRICT = ConfigDict(extra="forbid", allow_inf_nan=False)
 
@@ -202,14 +202,17 @@ class PentaxArraySensor(LogicalSensor):
                 s.port, baud=s.baud, timeout_s=s.timeout_s, retries=s.retries
             )
 
-    def _read_scan(self) -> tuple[np.ndarray, np.ndarray] | None:
-        """Raw pulse widths (u16) and status flags (u8) of one scan, None if it failed."""
+    def _read_scan(self) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """One scan: values (u16), status flags (u8), and the frame's (seq, stamp_ms, mode)
+        (-1 where there is no frame, in the sim backend); None if it failed."""
         if self._driver is None:
-            return self._emulator.measure(range(N_SENSORS))  # type: ignore[no-any-return]
+            values, status = self._emulator.measure(range(N_SENSORS))
+            return values, status, np.array([-1, -1, int(Mode.RAW)])
         result = self._driver.scan()
         if result is None:
             return None
-        return result.values, result.status
+        frame = np.array([result.seq, result.stamp_ms, int(result.mode)])
+        return result.values, result.status, frame
 
     # -- the logical sensor -----------------------------------------------------------------
     def sensor_model(self) -> RangeSensorModel:
@@ -226,13 +229,14 @@ class PentaxArraySensor(LogicalSensor):
             self._failed_scans += 1
             self.context.drops.add(self.name, "scan_failed", N_SENSORS)
             return []
-        raw, status = scan
-        ranges, valid = self._to_ranges(raw, status)
+        raw, status, frame = scan
+        ranges, valid = self._to_ranges(raw, status, Mode(int(frame[2])))
         rawobs = RawReading(
             stamp_ns,
             self.name,
-            values=np.concatenate([raw, status]).astype(np.float64),
-            units="raw 500ns x8, status x8",
+            values=np.concatenate([raw, status, frame]).astype(np.float64),
+            units="values x8 (500 ns counts, or mm in calibrated mode), status x8, seq, "
+            "stamp_ms, mode",
         )
         out: list[Posting] = [(TOPIC_RAW, rawobs)]
         if valid.any():
@@ -255,15 +259,22 @@ class PentaxArraySensor(LogicalSensor):
             valid=np.ones(n * k, dtype=bool),
         )
 
-    def _to_ranges(self, raw: np.ndarray, status: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Calibrated ranges (m) and the mask of readings fit for fusion; counts the rest."""
+    def _to_ranges(
+        self, raw: np.ndarray, status: np.ndarray, mode: Mode = Mode.RAW
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Ranges (m) and the mask of readings fit for fusion; counts the rest by reason.
+        RAW frames go through the calibration table; CALIBRATED frames carry millimetres
+        (the controller keeps its mode across reconnects, so both are handled)."""
         cfg: PentaxArrayConfig = self.config
         ranges = np.full(N_SENSORS, np.nan)
         valid = np.zeros(N_SENSORS, dtype=bool)
         for i in range(N_SENSORS):
             reason = next((r for flag, r in STATUS_REASONS if status[i] & flag), None)
             if reason is None:
-                r, st = self.calibration.convert(i, np.array([raw[i]]), cfg.conversion)
+                if mode == Mode.CALIBRATED:
+                    r, st = np.array([raw[i] / 1000.0]), np.zeros(1, dtype=np.uint8)
+                else:
+                    r, st = self.calibration.convert(i, np.array([raw[i]]), cfg.conversion)
                 reason = _range_reason(float(r[0]), int(st[0]))
                 ranges[i] = r[0]
             if reason is None:

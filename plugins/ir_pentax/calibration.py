@@ -15,13 +15,12 @@ strictly increasing. Two conversions, vectorised over arrays of raw readings, ea
 - :meth:`CalibrationTable.interpolate`: monotone piecewise-cubic Hermite interpolation
   (PCHIP) through the table points.
 
-The two agree within 1 cm up to 4 m. Beyond 4 m the 64-count LUT cannot: the table's points
-there are closer together than one LUT step (29 counts from 14 to 15 ft for s3), so a chord
-between two entries cuts across a knee of the curve: up to 10.4 cm off (s3, 4.28 m; 10.3 cm
-at its own 14 ft point; 2-6 cm for s2 and s4-s8, s1 stays under 1 cm). That is
-about half the sensor's own standard deviation there (Table 3.1: 0.22 m at 4.8 m). A
-finer ``lut_step_raw`` (8 counts) brings it under 1 cm everywhere; the thesis's 64 is the
-default.
+The LUT's entries include the calibration points, so it returns the table's own distances at
+the table's raw values. The two conversions agree within 0.5 cm up to 4 m; beyond 4 m the
+curve bends within less than one 64-count step (29 counts from 14 to 15 ft for s3) and a
+chord between two entries cuts across it: up to 4.6 cm off (s3), a fifth of the sensor's own
+standard deviation there (Table 3.1: 0.22 m at 4.8 m). A finer ``lut_step_raw`` (8 counts)
+brings it under 1 cm everywhere; the thesis's 64 is the default.
 
 Readings outside a sensor's table are never extrapolated: the range is NaN and ``status``
 has :data:`STATUS_TOO_NEAR` (raw below the first point) or :data:`STATUS_BEYOND_RANGE`

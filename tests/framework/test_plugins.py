@@ -118,6 +118,20 @@ def test_two_components_with_one_kind_are_rejected():
         load_plugins(strict=True, extra=[("clash", Clash())])
     plugins = load_plugins(strict=False, extra=[("clash", Clash())])
     assert [f.name for f in plugins.failures] == ["clash"]
+    assert plugins.registry.sensors.owner("true_pose") == "core"
+
+
+def test_a_hook_that_fails_halfway_registers_none_of_its_kinds():
+    class Half:
+        @hookimpl
+        def gridfuse_register_sensors(self, registry: Any) -> None:
+            registry.add(ThrowawaySensor)
+            raise RuntimeError("broken after the first add")
+
+    plugins = load_plugins(strict=False, extra=[("half", Half())])
+    assert [f.name for f in plugins.failures] == ["half"]
+    assert "throwaway_ranger" not in plugins.registry.sensors
+    assert "ir_rotary" in plugins.registry.sensors
 
 
 def test_every_hook_is_documented_and_exercised():

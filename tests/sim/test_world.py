@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import math
 from pathlib import Path
 
@@ -191,16 +190,11 @@ def test_primitives_bbox():
     assert p.bbox == (0.0, -1.0, 2.0, 3.0)
 
 
-_HAVE_LOADER = importlib.util.find_spec("framework.config.loader") is not None
-
-
-@pytest.mark.skipif(not _HAVE_LOADER, reason="framework.config.loader not written yet")
 def test_load_world_file():
     world = load_world(CYLINDER)
     assert world.name == "cylinder" and world.circles[0].r_out == pytest.approx(1.05)
 
 
-@pytest.mark.skipif(not _HAVE_LOADER, reason="framework.config.loader not written yet")
 def test_load_world_error_names_file_and_line(tmp_path):
     from framework.config.errors import ConfigError
 

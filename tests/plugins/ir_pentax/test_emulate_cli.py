@@ -77,8 +77,7 @@ def test_module_entry_point_serves_a_scan() -> None:
 def test_console_script_serves_a_scan(plugins: Plugins) -> None:
     names = [c.name for c in plugins.registry.commands.commands()]
     script = shutil.which("gridfuse", path=str(Path(sys.executable).parent))
-    if "emulate" not in names or script is None:
-        pytest.skip("`emulate` is not registered by the ir_pentax plugin yet")
+    assert "emulate" in names and script is not None
     scan_the_cylinder([script, "emulate", *ARGS])
 
 

@@ -1,0 +1,283 @@
+"""Pose uncertainty as a blur of an occupancy grid (thesis 3.3.3 d).
+
+"The position uncertainty can be integrated ... as a blurring or convolution operation
+performed on the occupancy grid." What is blurred is the *probability*, as Elfes does: if
+the map was registered with a pose that is off by a random error ``e``, the probability that
+the world cell at ``y`` is occupied is the expectation over ``e`` of the registered map's
+probability at the point ``e`` moves to ``y``: a convolution of ``P[occ]`` with the density
+of the error. Blurring log-odds (or the evidence ``L - L0``) instead has no such meaning (it
+keeps a blurred wall as certain as a sharp one), so it is not done.
+
+Definition. With ``p = P[occ]`` of each cell (and ``q = 1 - p``):
+
+``p_blur = E_e[p(T_e^-1 y)]``, ``T_e(x) = c + R(de_theta)(x - c) + de_xy``
+
+for a pose error with covariance ``cov_xy_m2`` in position (metres^2) and
+``heading_var_rad2`` in heading (radians^2) about the rotation centre ``c`` (the robot's
+position), position and heading errors taken as independent (the 3x3 cross terms are
+ignored). Outside the grid the world is taken to be at the prior, so the blur pulls the
+prior in across the grid's border. The result is returned as log-odds
+``log(p_blur) - log(q_blur)`` (``p`` and ``q`` are blurred separately so that cells near
+certainty keep their precision); it is clipped to the input's range (a convex combination
+cannot leave it), so it is finite wherever the input is.
+
+Conservation. The blur is a convex combination with weights summing to 1: the prior is a
+fixed point; the sum of probabilities (the expected number of occupied cells) is conserved
+exactly by the position blur as long as the evidence lies farther than the kernel radius
+from the border (past it, the excess over the prior leaves the grid), and by the heading blur
+to within its two resamplings' error (under 1% for a one-cell feature, see the tests).
+
+Position blur. The 2x2 covariance ``[[a, c], [c, b]]`` (cells^2) is a Gaussian along the
+axis of larger variance, say ``y`` with variance ``b``, sheared by ``x = (c / b) y``, convolved
+with a Gaussian along ``x`` of the remaining variance ``a - c^2 / b``. Both are 1-D discrete
+Gaussians whose width is tuned so that their discrete variance is exact (a plain sampled
+Gaussian under-spreads below about one cell); the sheared one puts tap ``k`` at row ``k``,
+column ``k c / b``, split linearly between the two nearest columns, and the variance that
+split adds along ``x`` is taken off the second blur. So a blurred delta has exactly the
+covariance ``cov_xy_m2`` (correlated or not), smooth along the major axis; only when the
+remaining variance is below the split's (a covariance nearly singular along an oblique
+direction, at most 0.25 cells^2 more) does it come out wider.
+
+Heading blur. The map is resampled (bilinearly) onto a polar grid about ``c`` (radial step
+and arc step at the farthest cell half a cell, coarser only on grids beyond
+:data:`_MAX_POLAR_SAMPLES` samples), convolved along the angle with the wrapped normal of
+variance ``heading_var_rad2`` (by FFT, the angle being periodic) and resampled back: a
+point at distance ``r`` from ``c`` spreads along its arc with standard deviation
+``r * sigma_theta``; the two resamplings add a little smoothing (about a tenth of a cell^2).
+Heading first, then position (the order the error model composes in).
+
+numpy only; cost ``O(cells * taps)`` for the position, ``O(samples log samples)`` for
+the heading.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+_POLAR_STEP = 0.5  # cells: radial step and arc step at the farthest cell of the polar grid
+_MAX_POLAR_SAMPLES = 4_000_000  # beyond this the polar grid coarsens (very large grids)
+_MIN_VARIANCE = 1e-12  # cells^2 (or angular steps^2): below this a blur is the identity
+
+
+# -- kernels ------------------------------------------------------------------------------
+
+
+def gaussian_kernel_1d(variance: float) -> np.ndarray:
+    """A symmetric discrete kernel (odd length, sums to 1) whose variance is ``variance``
+    (in squared taps): a sampled Gaussian with its width tuned to that exact variance."""
+    v = float(variance)
+    if not (v >= 0.0 and math.isfinite(v)):
+        raise ValueError(f"variance must be finite and >= 0, got {variance}")
+    if v < _MIN_VARIANCE:
+        return np.ones(1)
+    sd = math.sqrt(v)
+    radius = int(math.ceil(4.0 * sd)) + 1
+    k = np.arange(-radius, radius + 1, dtype=np.float64)
+    k2 = k * k
+
+    def kernel(s: float) -> np.ndarray:
+        g = np.exp(-0.5 * k2 / (s * s))
+        return g / g.sum()
+
+    lo, hi = 1e-2, 2.0 * sd + 1.0  # variance(lo) ~ 0 < v < variance(hi), see the tests
+    for _ in range(100):
+        mid = 0.5 * (lo + hi)
+        if float(kernel(mid) @ k2) < v:
+            lo = mid
+        else:
+            hi = mid
+    return kernel(0.5 * (lo + hi))
+
+
+Tap = tuple[int, int, float]  # (row shift, column shift, weight)
+
+
+def position_passes(cov_cells2: np.ndarray) -> list[list[Tap]]:
+    """The position blur of a 2x2 covariance (cells^2, x then y) as successive convolutions,
+    each a list of ``(dy, dx, weight)`` taps (module doc); ``[]`` for a zero covariance."""
+    d = np.asarray(cov_cells2, dtype=np.float64)
+    if d.shape != (2, 2) or not np.all(np.isfinite(d)):
+        raise ValueError(f"covariance must be a finite 2x2 array, got shape {d.shape}")
+    a, b, c = float(d[0, 0]), float(d[1, 1]), 0.5 * float(d[0, 1] + d[1, 0])
+    if min(a, b) < -_MIN_VARIANCE or c * c > a * b * (1.0 + 1e-9) + _MIN_VARIANCE:
+        raise ValueError(f"covariance must be positive semi-definite, got {d.tolist()}")
+    major, minor = (b, a) if b >= a else (a, b)
+    if major < _MIN_VARIANCE:
+        return []
+    slope = c / major
+    line: list[Tap] = []
+    split_var = 0.0
+    kernel = gaussian_kernel_1d(major)
+    radius = (len(kernel) - 1) // 2
+    for t, w in enumerate(kernel):
+        k = t - radius
+        off = k * slope
+        i0 = math.floor(off)
+        f = off - i0
+        split_var += w * f * (1.0 - f)
+        for shift, weight in ((i0, w * (1.0 - f)), (i0 + 1, w * f)):
+            if weight > 0.0:
+                line.append((k, shift, weight) if b >= a else (shift, k, weight))
+    rest_var = max(minor - c * slope - split_var, 0.0)
+    rest = gaussian_kernel_1d(rest_var)
+    r = (len(rest) - 1) // 2
+    across = [((0, t - r, w) if b >= a else (t - r, 0, w)) for t, w in enumerate(rest)]
+    return [line, across] if len(across) > 1 else [line]
+
+
+# -- the two blurs ------------------------------------------------------------------------
+
+
+def _convolve(x: np.ndarray, taps: list[Tap], fill: float) -> np.ndarray:
+    """``out[y] = sum w x[y - (dy, dx)]`` over ``taps``, ``x`` taken as ``fill`` off the grid."""
+    h, w = x.shape
+    acc = np.zeros_like(x)
+    off = np.zeros_like(x)  # weight that fell off the grid, added exactly (precision near 0)
+    rows, cols = np.arange(h), np.arange(w)
+    for dy, dx, weight in taps:
+        if abs(dy) >= h or abs(dx) >= w:
+            off += weight
+            continue
+        out_r = slice(max(dy, 0), h + min(dy, 0))
+        out_c = slice(max(dx, 0), w + min(dx, 0))
+        in_r = slice(max(-dy, 0), h + min(-dy, 0))
+        in_c = slice(max(-dx, 0), w + min(-dx, 0))
+        acc[out_r, out_c] += weight * x[in_r, in_c]
+        off_r = (rows - dy < 0) | (rows - dy >= h)
+        off_c = (cols - dx < 0) | (cols - dx >= w)
+        off += weight * (off_r[:, None] | off_c[None, :])
+    return acc + off * fill
+
+
+def _sample_bilinear(x: np.ndarray, u: np.ndarray, v: np.ndarray, fill: float) -> np.ndarray:
+    """``x`` at continuous index coordinates (column ``u``, row ``v``), ``fill`` off the grid."""
+    h, w = x.shape
+    pad = np.pad(x, 1, constant_values=fill)
+    u0, v0 = np.floor(u), np.floor(v)
+    fu, fv = u - u0, v - v0
+    c0 = np.clip(u0.astype(np.int64), -1, w) + 1
+    r0 = np.clip(v0.astype(np.int64), -1, h) + 1
+    c1 = np.clip(u0.astype(np.int64) + 1, -1, w) + 1
+    r1 = np.clip(v0.astype(np.int64) + 1, -1, h) + 1
+    return (1 - fv) * ((1 - fu) * pad[r0, c0] + fu * pad[r0, c1]) + fv * (
+        (1 - fu) * pad[r1, c0] + fu * pad[r1, c1]
+    )
+
+
+def _rotation_blur(
+    x: np.ndarray, var_rad2: float, center: tuple[float, float], fill: float
+) -> np.ndarray:
+    """``x`` averaged over rotations about ``center`` (continuous cell coordinates, x then y)
+    with normal angles of variance ``var_rad2``: resampled onto a polar grid about the centre,
+    convolved along the angle with a wrapped normal (by FFT: the angle is periodic), and
+    resampled back."""
+    h, w = x.shape
+    cx, cy = center
+    r_max = max(math.hypot(a - cx, b - cy) for a in (0, w) for b in (0, h))
+    step = max(_POLAR_STEP, r_max * math.sqrt(2.0 * math.pi / _MAX_POLAR_SAMPLES))
+    n_r = int(math.ceil(r_max / step)) + 2
+    n_th = 2 * max(16, int(math.ceil(math.pi * r_max / step)))
+    d_th = 2.0 * math.pi / n_th
+    radii = np.arange(n_r)[:, None] * step
+    th = np.arange(n_th)[None, :] * d_th
+    polar = _sample_bilinear(x, cx + radii * np.cos(th) - 0.5, cy + radii * np.sin(th) - 0.5, fill)
+    freq = np.arange(n_th // 2 + 1)
+    spectrum = np.fft.rfft(polar, axis=1) * np.exp(-0.5 * var_rad2 * freq * freq)
+    polar = np.fft.irfft(spectrum, n=n_th, axis=1)
+    gx, gy = np.meshgrid(np.arange(w) + 0.5 - cx, np.arange(h) + 0.5 - cy)
+    u = np.mod(np.arctan2(gy, gx), 2.0 * math.pi) / d_th
+    v = np.hypot(gx, gy) / step
+    wrapped = np.concatenate([polar, polar[:, :1]], axis=1)  # column n_th is angle 0 again
+    return _sample_bilinear(wrapped, u, v, fill)
+
+
+def _blur_probability(
+    x: np.ndarray,
+    fill: float,
+    passes: list[list[Tap]],
+    heading_var: float,
+    center: tuple[float, float] | None,
+) -> np.ndarray:
+    if heading_var > 0 and center is not None:
+        x = _rotation_blur(x, heading_var, center, fill)
+    for taps in passes:
+        x = _convolve(x, taps, fill)
+    return x
+
+
+def blur_log_odds(
+    log_odds: np.ndarray,
+    prior_log_odds: float,
+    cov_xy_m2: np.ndarray,
+    heading_var_rad2: float,
+    resolution_m: float,
+    rotation_center_m: tuple[float, float] | np.ndarray | None = None,
+    *,
+    origin_m: tuple[float, float] = (0.0, 0.0),
+) -> np.ndarray:
+    """The grid ``log_odds`` (``[iy, ix]``) blurred by a pose uncertainty (module doc), float64.
+
+    ``cov_xy_m2``: 2x2 position covariance, m^2. ``heading_var_rad2``: heading variance,
+    rad^2, a rotation about ``rotation_center_m`` (world metres; required when the heading
+    variance is not 0). ``origin_m``: world coordinates of the grid's lower-left corner.
+    ``prior_log_odds``: the world beyond the grid. A zero covariance returns the input.
+    """
+    lo = np.asarray(log_odds, dtype=np.float64)
+    if lo.ndim != 2:
+        raise ValueError(f"log_odds must be 2-D, got shape {lo.shape}")
+    if np.isnan(lo).any():
+        raise ValueError("log_odds contains NaN")
+    res = float(resolution_m)
+    if not (res > 0 and math.isfinite(res)):
+        raise ValueError(f"resolution_m must be positive and finite, got {resolution_m}")
+    hv = float(heading_var_rad2)
+    if not (hv >= 0 and math.isfinite(hv)):
+        raise ValueError(f"heading_var_rad2 must be finite and >= 0, got {heading_var_rad2}")
+    passes = position_passes(np.asarray(cov_xy_m2, dtype=np.float64) / (res * res))
+    center = None
+    if rotation_center_m is not None:
+        cxy = np.asarray(rotation_center_m, dtype=np.float64).reshape(2)
+        center = ((cxy[0] - origin_m[0]) / res, (cxy[1] - origin_m[1]) / res)
+    elif hv > 0:
+        raise ValueError("a heading variance needs rotation_center_m")
+    if hv > 0 and _rotation_is_identity(lo.shape, hv, center):
+        hv = 0.0
+    if not passes and hv == 0:
+        return lo.copy()
+    l0 = float(prior_log_odds)
+    p0, q0 = 1.0 / (1.0 + math.exp(-l0)), 1.0 / (1.0 + math.exp(l0))
+    # the FFT of the heading blur may leave -1e-17 where the truth is 0
+    p = np.maximum(_blur_probability(_expit(lo), p0, passes, hv, center), 0.0)
+    q = np.maximum(_blur_probability(_expit(-lo), q0, passes, hv, center), 0.0)
+    with np.errstate(divide="ignore"):
+        out = np.log(p) - np.log(q)
+    return np.clip(out, min(lo.min(), l0), max(lo.max(), l0))
+
+
+def _rotation_is_identity(
+    shape: tuple[int, int], hv: float, center: tuple[float, float] | None
+) -> bool:
+    """Whether the farthest cell's arc standard deviation is below a thousandth of a cell."""
+    if center is None:
+        return True
+    h, w = shape
+    far = max(math.hypot(a - center[0], b - center[1]) for a in (0, w) for b in (0, h))
+    return far * math.sqrt(hv) < 1e-3
+
+
+def _expit(x: np.ndarray) -> np.ndarray:
+    """``1 / (1 + exp(-x))`` without overflow warnings (underflows to 0 quietly)."""
+    return np.exp(-np.logaddexp(0.0, -x))
+
+
+def blur_covariance_parts(cov3: np.ndarray, scale: float = 1.0) -> tuple[np.ndarray, float]:
+    """``(cov_xy_m2, heading_var_rad2)`` of a 3x3 pose covariance (x, y, theta), the standard
+    deviations multiplied by ``scale``; the cross terms are dropped (module doc)."""
+    c = np.asarray(cov3, dtype=np.float64)
+    if c.shape != (3, 3) or not np.all(np.isfinite(c)):
+        raise ValueError(f"pose covariance must be a finite 3x3 array, got shape {c.shape}")
+    s2 = float(scale) ** 2
+    xy = 0.5 * (c[:2, :2] + c[:2, :2].T) * s2
+    return xy, max(float(c[2, 2]) * s2, 0.0)

@@ -1,0 +1,173 @@
+"""Pose uncertainty as a blur (3.3.3 d): kernels, conservation, second moments, identity."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from framework.fusion.blur import (
+    blur_covariance_parts,
+    blur_log_odds,
+    gaussian_kernel_1d,
+    position_passes,
+)
+
+RES = 0.05
+
+
+def _probability(lo: np.ndarray) -> np.ndarray:
+    return 1.0 / (1.0 + np.exp(-np.asarray(lo, dtype=np.float64)))
+
+
+def _moments(w: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+    """Total, mean (x, y) and covariance (cells^2) of a non-negative image ``[iy, ix]``."""
+    iy, ix = np.mgrid[0 : w.shape[0], 0 : w.shape[1]].astype(np.float64)
+    total = w.sum()
+    mx, my = (w * ix).sum() / total, (w * iy).sum() / total
+    dx, dy = ix - mx, iy - my
+    cov = np.array(
+        [[(w * dx * dx).sum(), (w * dx * dy).sum()], [(w * dx * dy).sum(), (w * dy * dy).sum()]]
+    )
+    return float(total), np.array([mx, my]), cov / total
+
+
+@pytest.mark.parametrize("variance", [1e-9, 1e-3, 0.05, 0.3, 1.0, 2.5, 17.0, 400.0])
+def test_kernel_has_exactly_the_requested_variance(variance):
+    k = gaussian_kernel_1d(variance)
+    r = (len(k) - 1) // 2
+    taps = np.arange(-r, r + 1)
+    assert k.sum() == pytest.approx(1.0, abs=1e-12)
+    assert np.all(k >= 0) and np.allclose(k, k[::-1])
+    assert float(k @ taps**2) == pytest.approx(variance, rel=1e-9, abs=1e-15)
+
+
+def test_kernel_of_zero_variance_is_the_identity():
+    assert gaussian_kernel_1d(0.0).tolist() == [1.0]
+
+
+def _delta_blur(cov_cells2: np.ndarray, n: int = 121) -> tuple[float, np.ndarray, np.ndarray]:
+    lo = np.zeros((n, n))
+    lo[n // 2, n // 2] = math.log(0.9 / 0.1)
+    out = blur_log_odds(lo, 0.0, np.asarray(cov_cells2) * RES**2, 0.0, RES)
+    assert np.isfinite(out).all()
+    excess = _probability(out) - 0.5
+    assert excess.min() >= -1e-15
+    return _moments(excess)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.floats(0.0, 6.0).map(lambda v: round(v, 3)),
+    st.floats(0.0, 6.0).map(lambda v: round(v, 3)),
+    st.floats(-0.999, 0.999),
+)
+def test_position_blur_has_the_exact_covariance(sx, sy, rho):
+    cov = np.array([[sx * sx, rho * sx * sy], [rho * sx * sy, sy * sy]])
+    total, mean, got = _delta_blur(cov)
+    assert total == pytest.approx(0.4, rel=1e-9)
+    assert np.allclose(mean, [60.0, 60.0], atol=1e-9)
+    major = max(sx, sy) ** 2
+    det = sx * sx * sy * sy * (1.0 - rho * rho)
+    if major == 0 or det / major >= 0.25:
+        assert np.allclose(got, cov, rtol=1e-6, atol=1e-9)
+    else:  # nearly singular along an oblique line: at most the split's 0.25 cells^2 wider
+        extra = got - cov
+        assert np.all(np.linalg.eigvalsh(extra) >= -1e-9) and np.trace(extra) <= 0.25 + 1e-9
+
+
+def test_position_passes_shear_along_the_major_axis():
+    passes = position_passes(np.array([[16.0, 6.0], [6.0, 8.0]]))
+    line, across = passes
+    assert {dx for _, dx, _ in line} == set(range(-17, 18))  # one tap per column along x
+    assert all(dx == 0 for _, dx, _ in across)  # the rest along y
+    assert (
+        sum(w for *_, w in line) == pytest.approx(1.0) and position_passes(np.zeros((2, 2))) == []
+    )
+
+
+def test_zero_covariance_is_the_identity():
+    rng = np.random.default_rng(1)
+    lo = rng.normal(0, 3, (30, 40)).astype(np.float32)
+    out = blur_log_odds(lo, 0.0, np.zeros((2, 2)), 0.0, RES, rotation_center_m=(1.0, 0.5))
+    assert np.array_equal(out, lo.astype(np.float64))
+
+
+@pytest.mark.parametrize(
+    "cov_m2",
+    [
+        [[0.01, 0.0], [0.0, 0.01]],  # isotropic, sigma 2 cells
+        [[0.04, 0.015], [0.015, 0.02]],  # correlated: 16, 6, 8 cells^2
+        [[0.0004, 0.0], [0.0, 0.0]],  # a sub-cell blur along x only (0.16 cells^2)
+        [[0.02, -0.019], [-0.019, 0.02]],  # strongly anti-correlated
+    ],
+)
+def test_a_delta_spreads_to_the_given_covariance(cov_m2):
+    lo = np.zeros((121, 121))
+    lo[60, 60] = math.log(0.9 / 0.1)
+    out = blur_log_odds(lo, 0.0, np.array(cov_m2), 0.0, RES)
+    excess = _probability(out) - 0.5
+    assert np.isfinite(out).all() and excess.min() >= -1e-15
+    total, mean, cov = _moments(excess)
+    expected = np.array(cov_m2) / RES**2
+    print(f"delta blur: covariance {cov.round(4).tolist()} cells^2, expected {expected.tolist()}")
+    assert total == pytest.approx(0.4, rel=1e-9)  # the mass 0.9 - 0.5 is conserved
+    assert np.allclose(mean, [60.0, 60.0], atol=1e-9)
+    assert np.allclose(cov, expected, rtol=1e-6, atol=1e-9)
+
+
+def test_blur_conserves_the_sum_of_probabilities_and_keeps_the_prior():
+    rng = np.random.default_rng(2)
+    prior = math.log(0.3 / 0.7)
+    lo = np.full((80, 90), prior)
+    lo[25:55, 30:60] = rng.normal(prior, 4.0, (30, 30))
+    cov = np.array([[0.006, 0.002], [0.002, 0.01]])  # sigma ~1.5-2 cells, kernel radius < 25
+    out = blur_log_odds(lo, prior, cov, 0.0, RES)
+    assert _probability(out).sum() == pytest.approx(_probability(lo).sum(), rel=1e-12)
+    flat = blur_log_odds(np.full((20, 20), prior), prior, cov, 0.0, RES)
+    assert np.allclose(flat, prior, atol=1e-12)  # the prior is a fixed point
+    # the blur averages: no cell leaves the input's range, and the extremes come in
+    assert out.max() < lo.max() and out.min() > lo.min()
+
+
+def test_heading_blur_spreads_a_point_along_its_arc():
+    lo = np.zeros((101, 101))
+    lo[50, 80] = math.log(0.9 / 0.1)  # 30 cells east of the centre cell (50, 50)
+    center_m = ((50 + 0.5) * RES, (50 + 0.5) * RES)
+    sigma_th = math.radians(8.0)  # arc sigma = 30 * 0.14 = 4.2 cells
+    out = blur_log_odds(lo, 0.0, np.zeros((2, 2)), sigma_th**2, RES, center_m)
+    excess = _probability(out) - 0.5
+    total, _, cov = _moments(excess)
+    expected = (30 * sigma_th) ** 2
+    print(f"heading blur: arc variance {cov[1, 1]:.3f} cells^2, expected {expected:.3f}")
+    assert total == pytest.approx(0.4, rel=0.02)  # the polar resampling's error (module doc)
+    assert cov[1, 1] == pytest.approx(expected, rel=0.05)  # tangential: along y here
+    assert cov[0, 0] < 0.1 * expected  # radially the spread is the arc's sagitta only
+
+
+def test_heading_blur_needs_a_centre_and_translation_does_not():
+    with pytest.raises(ValueError, match="rotation_center_m"):
+        blur_log_odds(np.zeros((4, 4)), 0.0, np.zeros((2, 2)), 0.01, RES)
+
+
+def test_extreme_log_odds_give_no_nan_or_inf():
+    lo = np.zeros((40, 40), dtype=np.float32)
+    lo[10:20, 10:20] = 1e4  # probability exactly 1 in float64
+    lo[20:30, 20:30] = -1e4  # exactly 0
+    lo[15, 25] = 80.0
+    cov = np.array([[0.003, 0.001], [0.001, 0.002]])
+    out = blur_log_odds(lo, 0.0, cov, 0.02, RES, (1.0, 1.0))
+    assert np.isfinite(out).all()
+    assert out.max() <= 1e4 and out.min() >= -1e4
+    assert out[15, 15] > 5.0  # inside the certain block it stays nearly certain
+
+
+def test_blur_covariance_parts_scale_the_standard_deviations():
+    cov3 = np.diag([0.04, 0.01, 0.09])
+    cov3[0, 1] = cov3[1, 0] = 0.005
+    xy, hv = blur_covariance_parts(cov3, 2.0)
+    assert np.allclose(xy, [[0.16, 0.02], [0.02, 0.04]])
+    assert hv == pytest.approx(0.36)
