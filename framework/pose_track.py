@@ -16,12 +16,13 @@ Policy:
   a static vehicle posts its pose at a lower rate than the sensors sample. With one sample,
   only its stamp (plus that tolerance) is covered.
 
-Storage is a pair of numpy arrays used as a sliding window (amortised O(1) ``add``); lookups
-are binary searches (``np.searchsorted``), O(log n); ``at_many`` is vectorised.
+Storage is Python lists used as a sliding window (amortised O(1) ``add``); lookups are binary
+searches (``bisect``), O(log n); ``at_many`` is vectorised over arrays built from them.
 """
 
 from __future__ import annotations
 
+import bisect
 import math
 import operator
 
@@ -29,8 +30,6 @@ import numpy as np
 
 from framework.blackboard import DropCounter
 from framework.geometry import Pose2D, interpolate_pose
-
-_INITIAL_CAPACITY = 1024
 
 
 class PoseUnavailable(LookupError):
@@ -75,14 +74,13 @@ class PoseTrack:
         self.source = source
         self.rejected: dict[str, int] = {"duplicate": 0, "out_of_order": 0}
         self.evicted = 0
-        cap = min(self.max_samples, _INITIAL_CAPACITY)
-        self._t = np.empty(cap, dtype=np.int64)
-        self._p = np.empty((cap, 3), dtype=np.float64)
-        self._cov: np.ndarray | None = None  # (cap, 3, 3), allocated on the first covariance
-        self._has_cov = np.zeros(cap, dtype=bool)
+        # Python lists from index _lo on (compacted when half dead): per-sample lookups on
+        # Python floats cost a few microseconds, numpy scalars several times more
+        self._t: list[int] = []
+        self._p: list[Pose2D] = []
+        self._cov: list[np.ndarray | None] = []
         self._lo = 0
-        self._hi = 0
-        self._last: int | None = None  # Python int copy of the last stamp, for the hot path
+        self._last: int | None = None
 
     # -- adding ---------------------------------------------------------------------------
 
@@ -95,7 +93,7 @@ class PoseTrack:
         cov = None
         if covariance is not None:
             cov = np.asarray(covariance, dtype=np.float64)
-            if cov.shape != (3, 3) or not np.all(np.isfinite(cov)):
+            if cov.shape != (3, 3) or not np.isfinite(cov).all():
                 raise ValueError(f"covariance must be a finite 3x3 array, got shape {cov.shape}")
         if self._last is not None and stamp <= self._last:
             reason = "duplicate" if stamp == self._last else "out_of_order"
@@ -106,47 +104,27 @@ class PoseTrack:
         if len(self) == self.max_samples:
             self._lo += 1
             self.evicted += 1
-        if self._hi == self._t.shape[0]:
-            self._make_room()
-        i = self._hi
-        self._t[i] = stamp
-        self._p[i] = (x, y, th)
-        self._has_cov[i] = cov is not None
-        if cov is not None:
-            if self._cov is None:
-                self._cov = np.zeros((self._t.shape[0], 3, 3), dtype=np.float64)
-            self._cov[i] = cov
-        self._hi += 1
+            if self._lo > self.max_samples:
+                self._compact()
+        self._t.append(stamp)
+        self._p.append(pose if type(pose) is Pose2D else Pose2D(x, y, th))
+        self._cov.append(cov)
         self._last = stamp
         return True
 
-    def _make_room(self) -> None:
-        """Compact the live window to the front, or grow (at most to 2 * max_samples)."""
-        n = len(self)
-        cap = self._t.shape[0]
-        new_cap = cap if n <= cap // 2 else min(2 * cap, 2 * self.max_samples)
-        live = slice(self._lo, self._hi)
-
-        def moved(a: np.ndarray) -> np.ndarray:
-            out = np.zeros((new_cap, *a.shape[1:]), dtype=a.dtype) if new_cap != cap else a
-            out[:n] = a[live].copy()
-            return out
-
-        self._t = moved(self._t)
-        self._p = moved(self._p)
-        self._has_cov = moved(self._has_cov)
-        if self._cov is not None:
-            self._cov = moved(self._cov)
-        self._lo, self._hi = 0, n
+    def _compact(self) -> None:
+        lo = self._lo
+        del self._t[:lo], self._p[:lo], self._cov[:lo]
+        self._lo = 0
 
     # -- coverage -------------------------------------------------------------------------
 
     def __len__(self) -> int:
-        return self._hi - self._lo
+        return len(self._t) - self._lo
 
     @property
     def first_stamp(self) -> int | None:
-        return int(self._t[self._lo]) if len(self) else None
+        return self._t[self._lo] if len(self) else None
 
     @property
     def last_stamp(self) -> int | None:
@@ -155,15 +133,14 @@ class PoseTrack:
     @property
     def interval(self) -> tuple[int, int] | None:
         """``(first_stamp, last_stamp)`` in ns, or ``None`` when empty (tolerance excluded)."""
-        return (int(self._t[self._lo]), int(self._t[self._hi - 1])) if len(self) else None
+        return (self._t[self._lo], self._t[-1]) if len(self) else None
 
     def covers(self, stamp_ns: int) -> bool:
         """Whether :meth:`at` gives a pose at ``stamp_ns`` (the hold tolerance included)."""
-        iv = self.interval
-        if iv is None:
+        if len(self._t) == self._lo:
             return False
         s, h = operator.index(stamp_ns), self.max_extrapolation_ns
-        return iv[0] - h <= s <= iv[1] + h
+        return self._t[self._lo] - h <= s <= self._t[-1] + h
 
     # -- lookups --------------------------------------------------------------------------
 
@@ -171,36 +148,33 @@ class PoseTrack:
         """Absolute indices ``(a, b)`` and weight ``w`` of ``stamp``; ``a == b``: exact or held."""
         if not self.covers(stamp):
             raise PoseUnavailable(stamp, self.interval, self.max_extrapolation_ns)
-        t = self._t[self._lo : self._hi]
-        k = int(np.searchsorted(t, stamp, side="left"))
-        if k < len(t) and int(t[k]) == stamp:
-            return self._lo + k, self._lo + k, 0.0
-        if k == 0:
-            return self._lo, self._lo, 0.0
-        if k == len(t):
-            return self._hi - 1, self._hi - 1, 0.0
-        ta, tb = int(t[k - 1]), int(t[k])
-        return self._lo + k - 1, self._lo + k, (stamp - ta) / (tb - ta)
-
-    def _pose(self, i: int) -> Pose2D:
-        x, y, th = self._p[i].tolist()
-        return Pose2D(x, y, th)
+        t, lo, hi = self._t, self._lo, len(self._t)
+        k = bisect.bisect_left(t, stamp, lo, hi)
+        if k < hi and t[k] == stamp:
+            return k, k, 0.0
+        if k == lo:
+            return lo, lo, 0.0
+        if k == hi:
+            return hi - 1, hi - 1, 0.0
+        ta, tb = t[k - 1], t[k]
+        return k - 1, k, (stamp - ta) / (tb - ta)
 
     def at(self, stamp_ns: int) -> Pose2D:
         """The pose at ``stamp_ns``, interpolated; raises :class:`PoseUnavailable` if uncovered."""
         a, b, w = self._locate(operator.index(stamp_ns))
         if a == b:
-            return self._pose(a)
-        return interpolate_pose(self._pose(a), self._pose(b), w)
+            return self._p[a]
+        return interpolate_pose(self._p[a], self._p[b], w)
 
     def covariance_at(self, stamp_ns: int) -> np.ndarray | None:
         """The 3x3 covariance at ``stamp_ns``, linearly interpolated; None if a sample has none."""
         a, b, w = self._locate(operator.index(stamp_ns))
-        if self._cov is None or not (self._has_cov[a] and self._has_cov[b]):
+        ca, cb = self._cov[a], self._cov[b]
+        if ca is None or cb is None:
             return None
         if a == b:
-            return self._cov[a].copy()
-        return (1.0 - w) * self._cov[a] + w * self._cov[b]
+            return ca.copy()
+        return (1.0 - w) * ca + w * cb
 
     def at_many(self, stamps_ns: np.ndarray) -> np.ndarray:
         """Poses ``(n, 3)`` (x m, y m, theta rad) at integer ``stamps_ns`` (n,), vectorised.
@@ -217,7 +191,8 @@ class PoseTrack:
         bad = np.ones(s.shape, bool) if iv is None else (s < iv[0] - h) | (s > iv[1] + h)
         if bad.any():
             raise PoseUnavailable(int(s[np.argmax(bad)]), iv, h)
-        t, p = self._t[self._lo : self._hi], self._p[self._lo : self._hi]
+        t = np.array(self._t[self._lo :], dtype=np.int64)
+        p = np.array([(q.x, q.y, q.theta) for q in self._p[self._lo :]], dtype=np.float64)
         n = len(t)
         k = np.searchsorted(t, s, side="left")
         exact = (k < n) & (t[np.minimum(k, n - 1)] == s)
