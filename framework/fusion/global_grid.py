@@ -9,10 +9,12 @@ import numpy as np
 from pydantic import Field
 
 from framework.beam_update import BeamBatch, apply_beams
+from framework.blackboard import DropCounter
 from framework.fusion.base import FusionConfig, FusionStep, FusionStrategy
 from framework.geometry import Pose2D
 from framework.grid import OccupancyGrid
 from framework.observations import RangeObservation
+from framework.sensor_models import RangeSensorModel
 
 
 class GlobalGridConfig(FusionConfig):
@@ -24,6 +26,47 @@ def register_view(obs: RangeObservation, pose: Pose2D) -> tuple[np.ndarray, np.n
     origins = pose.transform_points(obs.origins_m)
     angles = np.asarray(obs.angles_rad, dtype=np.float64) + pose.theta
     return origins, angles
+
+
+def update_with_view(
+    grid: OccupancyGrid,
+    model: RangeSensorModel,
+    obs: RangeObservation,
+    pose: Pose2D,
+    config: FusionConfig,
+    drops: DropCounter,
+) -> FusionStep:
+    """Fuse one sensor view into ``grid`` (the global map, or a local sensor map), registered
+    at ``pose``. Beams without a return, and ranges that are NaN, infinite or negative (a
+    sensor's bug must neither reach the grid nor stop the run), are dropped and counted."""
+    valid = np.asarray(obs.valid, dtype=bool)
+    if not valid.all():
+        drops.add(obs.source, "no_return", int((~valid).sum()))
+    ranges = np.asarray(obs.ranges_m, dtype=np.float64)
+    bad = valid & ~(np.isfinite(ranges) & (ranges >= 0.0))
+    if bad.any():
+        drops.add(obs.source, "invalid_range", int(bad.sum()))
+        valid = valid & ~bad
+    origins, angles = register_view(obs, pose)
+    if not valid.any():
+        return FusionStep(0, 0, origins, angles)
+    win = model.windows(ranges[valid])
+    batch = BeamBatch(
+        origins_m=origins[valid],
+        angles_rad=angles[valid],
+        window_start_m=win.window_start_m,
+        masses=win.masses,
+        n_bins=win.n_bins,
+        bin_width_m=win.bin_width_m,
+    )
+    updates = apply_beams(
+        grid,
+        batch,
+        rasterizer=config.rasterizer,
+        rule=config.rule,
+        free_probability=config.free_p(),
+    )
+    return FusionStep(int(valid.sum()), updates, origins, angles)
 
 
 class GlobalGridFusion(FusionStrategy):
@@ -41,35 +84,7 @@ class GlobalGridFusion(FusionStrategy):
         if model is None:
             self.drops.add(obs.source, "no_sensor_model", obs.n_beams)
             return FusionStep(0, 0)
-        valid = np.asarray(obs.valid, dtype=bool)
-        if not valid.all():
-            self.drops.add(obs.source, "no_return", int((~valid).sum()))
-        ranges = np.asarray(obs.ranges_m, dtype=np.float64)
-        bad = valid & ~(np.isfinite(ranges) & (ranges >= 0.0))
-        if bad.any():  # a sensor's bug must not reach the grid, nor kill the run
-            self.drops.add(obs.source, "invalid_range", int(bad.sum()))
-            valid = valid & ~bad
-        origins, angles = register_view(obs, pose)
-        if not valid.any():
-            return FusionStep(0, 0, origins, angles)
-        win = model.windows(ranges[valid])
-        batch = BeamBatch(
-            origins_m=origins[valid],
-            angles_rad=angles[valid],
-            window_start_m=win.window_start_m,
-            masses=win.masses,
-            n_bins=win.n_bins,
-            bin_width_m=win.bin_width_m,
-        )
-        cfg = self.config
-        updates = apply_beams(
-            self._global,
-            batch,
-            rasterizer=cfg.rasterizer,
-            rule=cfg.rule,
-            free_probability=cfg.free_p(),
-        )
-        return FusionStep(int(valid.sum()), updates, origins, angles)
+        return update_with_view(self._global, model, obs, pose, self.config, self.drops)
 
     def maps(self) -> dict[str, OccupancyGrid]:
         return {"global": self._global}

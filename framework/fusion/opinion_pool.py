@@ -46,10 +46,9 @@ from typing import Annotated, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from framework.beam_update import BeamBatch, apply_beams
 from framework.fusion.base import FusionConfig, FusionStep, FusionStrategy
 from framework.fusion.blur import blur_covariance_parts, blur_log_odds
-from framework.fusion.global_grid import register_view
+from framework.fusion.global_grid import update_with_view
 from framework.fusion.pool import independent_pool, linear_pool, log_odds_from_probabilities
 from framework.geometry import Pose2D, wrap_angle
 from framework.grid import OccupancyGrid, probability_from_log_odds
@@ -180,26 +179,7 @@ class OpinionPoolFusion(FusionStrategy):
     def _update_local(
         self, grid: OccupancyGrid, model: RangeSensorModel, obs: RangeObservation, pose: Pose2D
     ) -> FusionStep:
-        valid = np.asarray(obs.valid, dtype=bool)
-        if not valid.all():
-            self.drops.add(obs.source, "no_return", int((~valid).sum()))
-        origins, angles = register_view(obs, pose)
-        if not valid.any():
-            return FusionStep(0, 0, origins, angles)
-        win = model.windows(np.asarray(obs.ranges_m)[valid])
-        batch = BeamBatch(
-            origins_m=origins[valid],
-            angles_rad=angles[valid],
-            window_start_m=win.window_start_m,
-            masses=win.masses,
-            n_bins=win.n_bins,
-            bin_width_m=win.bin_width_m,
-        )
-        cfg = self.config
-        updates = apply_beams(
-            grid, batch, rasterizer=cfg.rasterizer, rule=cfg.rule, free_probability=cfg.free_p()
-        )
-        return FusionStep(int(valid.sum()), updates, origins, angles)
+        return update_with_view(grid, model, obs, pose, self.config, self.drops)
 
     # -- sensing positions --------------------------------------------------------------------
 
