@@ -9,13 +9,19 @@ import textwrap
 from pathlib import Path
 from typing import Any, Literal
 
+import numpy as np
 import pytest
 from pydantic import Field
 
 from framework import hookspecs, plugin_manager
+from framework.assembly import assemble
 from framework.hookspecs import hookimpl
+from framework.observations import RangeObservation
 from framework.plugin_manager import PluginLoadError, load_plugins
+from framework.recording import Recorder
 from framework.registry import Command
+from framework.runner import Runner
+from framework.sensor_models import GaussianRangeModel
 from framework.sensors import TOPIC_RANGE, LogicalSensor, SensorConfig
 
 
@@ -25,9 +31,21 @@ class ThrowawayConfig(SensorConfig):
 
 
 class ThrowawaySensor(LogicalSensor):
+    """One beam straight ahead reading a constant range, with a Gaussian model."""
+
     kind = "throwaway_ranger"
     Config = ThrowawayConfig
     posts = (TOPIC_RANGE,)
+
+    def sensor_model(self) -> GaussianRangeModel:
+        return GaussianRangeModel(0.05, self.context.grid_resolution_m)
+
+    def poll(self, stamp_ns: int) -> list:
+        obs = RangeObservation(
+            stamp_ns, self.name, origins_m=np.zeros((1, 2)), angles_rad=np.zeros(1),
+            ranges_m=np.array([self.config.range_m]), valid=np.ones(1, dtype=bool),
+        )  # fmt: skip
+        return [(TOPIC_RANGE, obs)]
 
 
 class ThrowawayPlugin:
@@ -58,6 +76,7 @@ def test_throwaway_plugin_adds_a_sensor_kind_a_pipeline_can_use(tmp_path: Path):
                 """\
                 name: t
                 run: {duration_s: 1.0}
+                grid: {width_cells: 50, height_cells: 50, origin_m: [-2.5, -2.5]}
                 fusion: {kind: global_grid}
                 sensors:
                   - {name: pose, kind: true_pose, period_s: 0.1}
@@ -68,6 +87,13 @@ def test_throwaway_plugin_adds_a_sensor_kind_a_pipeline_can_use(tmp_path: Path):
         cfg = load_pipeline(path, plugins.registry)
         assert cfg.sensors[1].range_m == 2.0
         assert isinstance(cfg.sensors[1], ThrowawayConfig)
+        runner = Runner(assemble(cfg, plugins.registry, path), Recorder("t", path=None), None)
+        runner.run()
+        assert runner.counters.observations["r"] == {"range": 10}
+        assert runner.counters.beams == 10 and runner.counters.cell_updates > 0
+        grid = runner.asm.fusion.global_map
+        ix, iy = grid.geometry.world_to_cell(np.array([[2.0, 0.0]]))[0]
+        assert grid.probabilities()[iy, ix] > 0.5  # the reading's cell, 2 m ahead
     finally:
         plugins.manager.unregister(name="throwaway")
 

@@ -234,6 +234,25 @@ def test_exhaustive_matches_numerical_integration(angle, q_cells):
         assert abs(m - numeric.get(cell, 0.0)) < 1e-3, cell
 
 
+@settings(max_examples=40)
+@given(beams(inside=True))
+def test_exhaustive_matches_numerical_integration_on_random_beams(beam):
+    """Property form: random geometry, origin offset, angle, window start, bin width and
+    model (incl. one-hot bins); 20000-point midpoint integration as the reference."""
+    g, origin, angle, start, q, masses = beam
+    cells, mass = rasterize_beam(g, origin, angle, start, masses, q, "exhaustive")
+    numeric = ref.exhaustive_numeric(
+        ref.frame(g, origin, angle, start, q), masses, g.width, g.height, samples=20000
+    )
+    got = dict(zip(as_list(cells), mass, strict=True))
+    # midpoint rule: a sample of width len/20000 is misassigned at each cell border it
+    # straddles, so the error per cell is below 2 samples' mass at the densest bin
+    n = len(masses)
+    tol = 2 * max(masses) / q * (n * q / 20000) + 1e-9
+    for cell in set(got) | set(numeric):  # a ray along a grid line may touch a neighbour
+        assert abs(got.get(cell, 0.0) - numeric.get(cell, 0.0)) <= tol, cell
+
+
 # --- centre point ----------------------------------------------------------------------
 
 
