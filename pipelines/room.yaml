@@ -1,0 +1,51 @@
+# The room experiment (thesis 3.4.6, fig. 3.35-3.37): the car-like vehicle drives a loop
+# through a furnished room of about 6 x 5 m; the eight IR sensors (backend emulator: the
+# real driver over a pty) and dead reckoning from the wheel encoder and steering
+# potentiometer; views fused into the global map at 0.1 m, thresholded at 60 %.
+name: room
+description: "Car-like robot with the IR array and odometry in a furnished room (thesis 3.4.6)"
+world: worlds/room.yaml
+
+grid:
+  resolution_m: 0.1
+  width_cells: 250            # 25 x 20 m, as Appendix C's global map
+  height_cells: 200
+  origin_m: [0.0, 0.0]
+
+vehicle:
+  kind: car_like
+  start_pose: [12.5, 8.25, 0.0]
+  route:
+    kind: waypoints           # a loop of radius 1.75 m around the room's centre
+    points_m: [[13.17, 8.383], [13.737, 8.763], [14.117, 9.33], [14.25, 10.0],
+               [14.117, 10.67], [13.737, 11.237], [13.17, 11.617], [12.5, 11.75],
+               [11.83, 11.617], [11.263, 11.237], [10.883, 10.67], [10.75, 10.0],
+               [10.883, 9.33], [11.263, 8.763], [11.83, 8.383], [12.5, 8.25]]
+    speed_m_s: 0.3
+    lookahead_m: 1.0
+    loop: true
+
+sensors:
+  - {name: wheel, kind: wheel_encoder, period_s: 0.02}
+  - {name: steer, kind: steering_pot, period_s: 0.02}
+  - {name: odo, kind: odometry, start: true_pose}
+  - name: ir
+    kind: ir_pentax
+    backend: emulator
+    period_s: 0.3
+
+fusion:
+  kind: global_grid
+  rasterizer: center_point
+  rule: bayes
+
+decision:
+  kind: threshold
+  threshold: 0.6
+
+run:
+  duration_s: 120.0
+  seed: 0
+
+recording:
+  maps_every_n_steps: 500
