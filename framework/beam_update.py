@@ -298,3 +298,15 @@ def free_cells(
     q = geometry.resolution_m if bin_width_m is None else bin_width_m
     cells, _ = _one_beam(geometry, origin_m, angle_rad, window_start_m, None, q, rasterizer, False)
     return cells
+
+
+def warm_up(rasterizer: str = "center_point", rule: str = "bayes") -> None:
+    """Compile (or load from numba's cache) the kernels a run will use, on a 4 x 4 grid, so
+    that their start-up cost is not counted as run time."""
+    grid = OccupancyGrid(GridGeometry(0.1, 4, 4))
+    beam = BeamBatch(
+        np.array([[0.05, 0.05]]), np.array([0.3]), np.array([0.1]), np.array([[0.5, 0.5]]),
+        np.array([2], np.int32), 0.1,
+    )  # fmt: skip
+    apply_beams(grid, beam, rasterizer=rasterizer, rule=rule)
+    rasterize_beam(grid.geometry, (0.05, 0.05), 0.3, 0.1, [0.5, 0.5], 0.1, rasterizer)

@@ -14,7 +14,7 @@ from typing import TextIO
 import numpy as np
 
 from framework.assembly import Assembly
-from framework.beam_update import rasterize_beam
+from framework.beam_update import rasterize_beam, warm_up
 from framework.blackboard import Blackboard, DropReason
 from framework.clock import SimulatedClock, WallClock
 from framework.metrics import RadialProfile, radial_profile
@@ -61,6 +61,7 @@ class Runner:
         self.poses = PoseTrack(max_extrapolation_ns=seconds_to_ns(run.pose_hold_s), drops=asm.drops)
         self.counters = _Counters()
         self.events: list[str] = []
+        self.startup_s = 0.0
         self._parked: deque[RangeObservation] = deque()  # views waiting for their pose
         self.profiles: dict[str, RadialProfile] = {}
         report = asm.config.report.radial_profile
@@ -81,6 +82,10 @@ class Runner:
     # -- the loop ---------------------------------------------------------------------------
     def run(self) -> RunSummary:
         """Run from 0 to ``run.duration_s`` and return the summary."""
+        t_start = time.perf_counter()
+        fusion = self.asm.config.fusion
+        warm_up(fusion.rasterizer, fusion.rule)  # numba compile or cache load, not run time
+        self.startup_s = time.perf_counter() - t_start
         t0 = time.perf_counter()
         self._log_static()
         schedule = self._initial_schedule()

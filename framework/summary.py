@@ -33,6 +33,7 @@ class RunSummary:
     metrics: dict[str, Any] = field(default_factory=dict)
     sensors: dict[str, dict[str, int]] = field(default_factory=dict)
     events: list[str] = field(default_factory=list)
+    startup_s: float = 0.0
 
     @property
     def realtime_factor(self) -> float:
@@ -82,6 +83,7 @@ class RunSummary:
             metrics=metrics,
             sensors={s.name: s.counters() for s in asm.sensors if s.counters()},
             events=list(runner.events),
+            startup_s=runner.startup_s,
         )
 
     def as_dict(self) -> dict[str, Any]:
@@ -99,6 +101,7 @@ class RunSummary:
             "metrics": self.metrics,
             "sensors": self.sensors,
             "events": self.events,
+            "startup_s": self.startup_s,
         }
 
     def write_json(self, path: str | Path) -> None:
@@ -119,7 +122,9 @@ class RunSummary:
             "drops            "
             + (", ".join(f"{r} {n}" for r, n in sorted(by_reason.items())) or "none")
         )
-        lines.append(f"wall time        {self.wall_s:.3f} s")
+        lines.append(
+            f"wall time        {self.wall_s:.3f} s (+ {self.startup_s:.3f} s kernel start-up)"
+        )
         lines.append(f"simulated time   {self.sim_s:.3f} s")
         lines.append(f"real-time factor {self.realtime_factor:.1f}x")
         dec = self.metrics.get("decision", {})

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import os
 import re
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -183,12 +182,8 @@ def test_file_has_its_blueprint_and_recording_id(rrd: Path) -> None:
 
 
 def test_rerun_cli_verifies_the_file(rrd: Path) -> None:
-    cli = Path(sys.executable).with_name("rerun")
-    if not cli.exists():
-        found = shutil.which("rerun")
-        if found is None:
-            pytest.skip("rerun CLI not installed")
-        cli = Path(found)
+    cli = Path(sys.executable).with_name("rerun")  # rerun-sdk installs it beside python
+    assert cli.exists(), cli
     env = {**os.environ, "RERUN_ANALYTICS": "disabled"}
     done = subprocess.run(
         [str(cli), "rrd", "verify", str(rrd)],
