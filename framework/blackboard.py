@@ -180,32 +180,32 @@ class Blackboard:
         """Buffer ``obs`` on ``topic``; ``False`` when it is dropped (and counted)."""
         stamp = operator.index(obs.stamp_ns)
         source = obs.source
-        self.counts[source] = self.counts.get(source, 0) + 1
-        reason = self._reject_reason(topic, source, stamp)
+        counts = self.counts
+        counts[source] = counts.get(source, 0) + 1
+        t = self._topics.get(topic)
+        key = (source, stamp)
+        if t is None:
+            reason: DropReason | None = DropReason.UNKNOWN_TOPIC
+        elif key in t.pending_keys or key in t.released_keys:
+            reason = DropReason.DUPLICATE
+        elif t.watermark_ns is not None and stamp < t.watermark_ns:
+            reason = DropReason.LATE
+        elif len(t.heap) >= self.max_buffer:
+            reason = DropReason.OVERFLOW
+        else:
+            reason = None
         if reason is not None:
             self.drops.add(source, reason)
             return False
-        t = self._topics[topic]
+        assert t is not None
         if t.newest_ns is not None and stamp < t.newest_ns:
             self.reordered += 1
         else:
             t.newest_ns = stamp
         heapq.heappush(t.heap, (stamp, self._seq, obs))
-        t.pending_keys.add((source, stamp))
+        t.pending_keys.add(key)
         self._seq += 1
         return True
-
-    def _reject_reason(self, topic: str, source: str, stamp: int) -> DropReason | None:
-        t = self._topics.get(topic)
-        if t is None:
-            return DropReason.UNKNOWN_TOPIC
-        if t.is_duplicate((source, stamp)):
-            return DropReason.DUPLICATE
-        if t.watermark_ns is not None and stamp < t.watermark_ns:
-            return DropReason.LATE
-        if len(t.heap) >= self.max_buffer:
-            return DropReason.OVERFLOW
-        return None
 
     def release(self, watermark_ns: int) -> list[tuple[str, Observation]]:
         """Everything with ``stamp_ns <= watermark_ns``, as ``(topic, obs)`` in stamp order.
@@ -213,17 +213,21 @@ class Blackboard:
         Ties are ordered by topic name, then post order. The watermark never moves back.
         """
         w = operator.index(watermark_ns)
-        if self._watermark_ns is not None:
-            w = max(w, self._watermark_ns)
+        if self._watermark_ns is not None and w < self._watermark_ns:
+            w = self._watermark_ns
         self._watermark_ns = w
         out: list[tuple[int, str, int, Observation]] = []
+        pop = heapq.heappop
         for name, t in self._topics.items():
-            t.watermark_ns = w if t.watermark_ns is None else max(w, t.watermark_ns)
-            while t.heap and t.heap[0][0] <= w:
-                stamp, seq, obs = heapq.heappop(t.heap)
+            if t.watermark_ns is None or w > t.watermark_ns:
+                t.watermark_ns = w
+            heap = t.heap
+            while heap and heap[0][0] <= w:
+                stamp, seq, obs = pop(heap)
                 t.remember_released((obs.source, stamp))
                 out.append((stamp, name, seq, obs))
-        out.sort(key=lambda e: (e[0], e[1], e[2]))
+        if len(out) > 1:
+            out.sort()  # (stamp, topic, seq): seq is unique, so obs is never compared
         self.released += len(out)
         return [(name, obs) for _, name, _, obs in out]
 
