@@ -73,6 +73,14 @@ MEASURED_FIRST_BIN = {1.5: 0.4874, 3.0: 0.0588, 4.0: 0.0015, 4.8: 0.0411}
 """First-bin masses of the measured 0.1 m histograms, quoted in 3.4.5 (1.5 m: "close range")."""
 
 
+APPENDIX_C_STEP_M = 0.1  # the step Appendix C's bin counts were chosen for
+
+
+def _odd_at_least_one(n: int) -> int:
+    """An odd bin count, so that one bin is centred on the reading."""
+    return max(1, n if n % 2 == 1 else n + 1)
+
+
 def gaussian_window(sigma_m: float, n_bins: int, bin_width_m: float) -> np.ndarray:
     """Masses of N(0, sigma) in ``n_bins`` bins of ``bin_width_m`` centred on 0, renormalised
     to sum to 1 (Appendix A's ``d1_i``, re-binned at the grid step)."""
@@ -91,11 +99,13 @@ def pentax_segmented_model(
 ) -> SegmentedRangeModel:
     """The four-segment Pentax model with Gaussian windows from Table 3.1 (see module doc).
 
-    ``bin_width_m`` is the grid step q; the bin counts stay those of Appendix C (chosen for
-    q = 0.1 m) unless ``n_bins`` says otherwise.
+    ``bin_width_m`` is the grid step q. ``n_bins`` are Appendix C's counts for q = 0.1 m;
+    at another step each window keeps its width in metres: ``n = odd(round(n0 * 0.1 / q))``
+    bins (at q = 0.05 the 4.8 m window has 23 bins, still +-0.55 m).
     """
     if len(n_bins) != len(TABLE_3_1):
         raise ValueError(f"n_bins needs {len(TABLE_3_1)} counts, one per segment")
+    n_bins = [_odd_at_least_one(round(n0 * APPENDIX_C_STEP_M / bin_width_m)) for n0 in n_bins]
     models = [
         HistogramRangeModel(
             gaussian_window(row.std_mm / 1000.0, n, bin_width_m),

@@ -54,9 +54,11 @@ def test_gaussian_masses_match_the_closed_form(at):
 def test_rebinned_at_another_grid_step():
     model = pentax_segmented_model(0.05)
     start, masses = model.bins_for(4.8)
-    assert model.bin_width_m == 0.05 and len(masses) == 11
-    assert start == pytest.approx(4.8 - 5.5 * 0.05)
-    assert masses[5] == pytest.approx(expected_central(SIGMA_M[4.8], 11, 0.05), abs=1e-9)
+    # the window keeps its 1.1 m width: 11 bins of 0.1 m become 23 of 0.05 m (odd: centred)
+    assert model.bin_width_m == 0.05 and len(masses) == 23
+    assert start == pytest.approx(4.8 - 11.5 * 0.05)
+    assert masses[11] == pytest.approx(expected_central(SIGMA_M[4.8], 23, 0.05), abs=1e-9)
+    assert [len(model.bins_for(r)[1]) for r in (1.0, 2.0, 3.5)] == [7, 11, 15]
 
 
 def test_gaussian_against_the_measured_histograms_quoted_in_the_thesis():
