@@ -79,3 +79,23 @@ def test_wall_cells_in_reach_are_occupied_and_the_space_before_them_empty(static
                 checked += 1
     assert reached >= 3
     assert checked > 50
+
+
+def test_the_boxes_are_decided_occupied_where_a_beam_returns_from_them(static_run):
+    asm = static_run.asm
+    labels = asm.decision.decide(asm.fusion.global_map)
+    geo = asm.geometry
+    cone_o, cone_a = cone_rays(static_run, 41)
+    d = asm.world.raycast(cone_o, cone_a, 5.0).reshape(8, 41)
+    sides = set()
+    for beam in range(8):
+        j = beam * 41 + int(d[beam].argmin())
+        r = d[beam].min()
+        hit = cone_o[j] + r * np.array([math.cos(cone_a[j]), math.sin(cone_a[j])])
+        if not np.isfinite(r) or hit[0] >= WALL_FACE_X - 1e-6:
+            continue
+        sides.add(hit[1] > 0)  # the nearest return is a box: y < 0 one box, y > 0 the other
+        inside = hit + 1e-6 * np.array([math.cos(cone_a[j]), math.sin(cone_a[j])])
+        ix, iy = geo.world_to_cell(inside)[0]
+        assert labels[iy, ix] == OCCUPIED, (beam, ix, iy)
+    assert sides == {True, False}  # both boxes return a beam, and both are decided occupied
