@@ -18,6 +18,15 @@ from framework.sensor_models import (
 STRICT = ConfigDict(extra="forbid", allow_inf_nan=False)
 
 
+def check_histogram(masses: list[float], center_bin: int | None) -> None:
+    """A measured histogram's masses sum to 1 and its centre bin is one of its bins."""
+    total = sum(masses)
+    if abs(total - 1.0) > 1e-6:
+        raise ValueError(f"masses must sum to 1, they sum to {total:.6g}")
+    if center_bin is not None and center_bin >= len(masses):
+        raise ValueError(f"center_bin {center_bin} outside 0..{len(masses) - 1}")
+
+
 class GaussianModelConfig(BaseModel):
     model_config = STRICT
     kind: Literal["gaussian"] = Field(description="Gaussian surface pdf (Appendix A).")
@@ -40,11 +49,7 @@ class HistogramModelConfig(BaseModel):
 
     @model_validator(mode="after")
     def _sums_to_one(self) -> HistogramModelConfig:
-        total = sum(self.masses)
-        if abs(total - 1.0) > 1e-6:
-            raise ValueError(f"masses must sum to 1, they sum to {total:.6g}")
-        if self.center_bin is not None and self.center_bin >= len(self.masses):
-            raise ValueError(f"center_bin {self.center_bin} outside 0..{len(self.masses) - 1}")
+        check_histogram(self.masses, self.center_bin)
         return self
 
 

@@ -32,6 +32,7 @@ from typing import Annotated, Literal, NamedTuple
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from framework.sensor_model_config import check_histogram
 from framework.sensor_models import HistogramRangeModel, SegmentedRangeModel, gaussian_bins
 
 STRICT = ConfigDict(extra="forbid", allow_inf_nan=False)
@@ -138,11 +139,7 @@ class PentaxSegmentConfig(BaseModel):
 
     @model_validator(mode="after")
     def _histogram(self) -> PentaxSegmentConfig:
-        total = sum(self.masses)
-        if abs(total - 1.0) > 1e-6:
-            raise ValueError(f"masses must sum to 1, they sum to {total:.6g}")
-        if self.center_bin is not None and self.center_bin >= len(self.masses):
-            raise ValueError(f"center_bin {self.center_bin} outside 0..{len(self.masses) - 1}")
+        check_histogram(self.masses, self.center_bin)
         return self
 
 
