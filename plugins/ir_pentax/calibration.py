@@ -7,20 +7,18 @@ strictly increasing. Two conversions, vectorised over arrays of raw readings, ea
 - :meth:`CalibrationTable.lookup_table`, the thesis's method: "the calibration table has
   output range values as entries with each entry separated by a constant time of 32
   microseconds. The raw data ... is used as an index". Entries are 64 raw counts apart and
-  the index is ``raw // 64``. A bare floor lookup is 0.33-0.51 m off at the far end, where
-  the curve is flat (fig. 3.21: s8 gains only 28 counts from 15 to 16 ft, so one entry spans
-  0.7 m), so the value between two entries is interpolated linearly from the fractional
-  index. The entries are sampled from the monotone interpolant below; the first and last
-  entries are pinned to the table's own end points (never extrapolated).
+  the 32 us block of a reading is ``raw // 64``; the calibration points are entries too, so
+  the table's own raw values return the table's own distances. A bare floor lookup is
+  0.25-0.51 m off at the far end, where the curve is flat (fig. 3.21: s8 gains only 28 counts
+  from 15 to 16 ft, so one entry spans 0.7 m), and even a chord between two entries is up to
+  4.6 cm off there (s3: the curve bends within the 29 counts from 14 to 15 ft). So each entry
+  holds its range *and* its slope (m per count) and the lookup evaluates the cubic Hermite
+  through the two entries around ``raw``: the LUT stays a table indexed by raw, and agrees
+  with the interpolant below to rounding (every span between entries lies inside one cubic
+  piece). The entries are sampled from that interpolant; the first and last entries are
+  the table's own end points (never extrapolated).
 - :meth:`CalibrationTable.interpolate`: monotone piecewise-cubic Hermite interpolation
   (PCHIP) through the table points.
-
-The LUT's entries include the calibration points, so it returns the table's own distances at
-the table's raw values. The two conversions agree within 0.5 cm up to 4 m; beyond 4 m the
-curve bends within less than one 64-count step (29 counts from 14 to 15 ft for s3) and a
-chord between two entries cuts across it: up to 4.6 cm off (s3), a fifth of the sensor's own
-standard deviation there (Table 3.1: 0.22 m at 4.8 m). A finer ``lut_step_raw`` (8 counts)
-brings it under 1 cm everywhere; the thesis's 64 is the default.
 
 Readings outside a sensor's table are never extrapolated: the range is NaN and ``status``
 has :data:`STATUS_TOO_NEAR` (raw below the first point) or :data:`STATUS_BEYOND_RANGE`
@@ -119,6 +117,19 @@ def pchip_eval(x: np.ndarray, y: np.ndarray, m: np.ndarray, xq: np.ndarray) -> n
     )
 
 
+def pchip_derivative(x: np.ndarray, y: np.ndarray, m: np.ndarray, xq: np.ndarray) -> np.ndarray:
+    """d(pchip_eval)/dx at ``xq`` (inside ``[x0, xn]``; the interpolant is C1, so one value)."""
+    i = np.clip(np.searchsorted(x, xq, side="right") - 1, 0, len(x) - 2)
+    h = x[i + 1] - x[i]
+    t = (xq - x[i]) / h
+    t2 = t * t
+    return (
+        (6 * t2 - 6 * t) * (y[i] - y[i + 1]) / h
+        + (3 * t2 - 4 * t + 1) * m[i]
+        + (3 * t2 - 2 * t) * m[i + 1]
+    )
+
+
 def pchip_invert(x: np.ndarray, y: np.ndarray, m: np.ndarray, yq: np.ndarray) -> np.ndarray:
     """``xq`` with ``pchip_eval(xq) == yq`` for increasing data (``yq`` inside ``[y0, yn]``).
 
@@ -164,7 +175,8 @@ class SensorCalibration:
 
     Also holds what the conversions need: the PCHIP knot slopes and the lookup table
     (``lut_raw``: entry positions, every 64 counts plus the calibration points; ``lut_m``:
-    their ranges).
+    their ranges in m; ``lut_slope``: d range / d raw there, m per count; ``lut_block``: for
+    each 32 us block ``raw // step`` counted from ``raw[0] // step``, its first entry).
     """
 
     name: str
@@ -174,6 +186,8 @@ class SensorCalibration:
     slopes: np.ndarray = field(init=False, repr=False)
     lut_raw: np.ndarray = field(init=False, repr=False)
     lut_m: np.ndarray = field(init=False, repr=False)
+    lut_slope: np.ndarray = field(init=False, repr=False)
+    lut_block: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         raw = np.array(self.raw, dtype=np.float64).reshape(-1)
@@ -194,12 +208,18 @@ class SensorCalibration:
         # entries every `step` counts, plus the calibration points themselves, so that the
         # table's own raw values return the table's own distances exactly
         lut_raw = np.unique(np.concatenate((raw, inner[inner < raw[-1]])))
+        first = math.floor(raw[0] / step)
+        blocks = step * np.arange(first, math.floor(raw[-1] / step) + 1)
+        # the entry at or below each block's start (block `first` starts before raw[0])
+        lut_block = np.maximum(np.searchsorted(lut_raw, blocks, side="right") - 1, 0)
         for name, value in (
             ("raw", raw),
             ("distance_m", dist),
             ("slopes", slopes),
             ("lut_raw", lut_raw),
             ("lut_m", pchip_eval(raw, dist, slopes, lut_raw)),
+            ("lut_slope", pchip_derivative(raw, dist, slopes, lut_raw)),
+            ("lut_block", lut_block.astype(np.intp)),
         ):
             object.__setattr__(self, name, value)
 
@@ -208,14 +228,31 @@ class SensorCalibration:
         return pchip_eval(self.raw, self.distance_m, self.slopes, raw)
 
     def lookup(self, raw: np.ndarray) -> np.ndarray:
-        """LUT range (m) of in-table raw readings, linear between the two entries around
-        ``raw`` (``raw // step`` picks the 32 us block; a calibration point inside the block
-        is an entry too)."""
-        j = np.searchsorted(self.lut_raw, raw, side="right") - 1
-        j = np.clip(j, 0, len(self.lut_raw) - 2).astype(np.intp)
+        """LUT range (m) of in-table raw readings: ``raw // step`` picks the 32 us block and
+        its first entry, a calibration point inside the block moves to the next entry, and
+        the cubic Hermite through the two entries around ``raw`` (their ranges and slopes)
+        gives the range."""
+        block = (np.floor(raw / self.lut_step_raw) - math.floor(self.raw[0] / self.lut_step_raw))
+        block = np.clip(block, 0, len(self.lut_block) - 1).astype(np.intp)
+        j = self.lut_block[block]
+        last = len(self.lut_raw) - 2
+        # at most a few calibration points fall inside one block: step past them
+        while True:
+            ahead = (j < last) & (self.lut_raw[np.minimum(j + 1, last + 1)] <= raw)
+            if not ahead.any():
+                break
+            j = j + ahead
+        j = np.minimum(j, last)
         left, right = self.lut_raw[j], self.lut_raw[j + 1]
-        frac = (raw - left) / (right - left)
-        return self.lut_m[j] + frac * (self.lut_m[j + 1] - self.lut_m[j])
+        h = right - left
+        t = (raw - left) / h
+        t2, t3 = t * t, t * t * t
+        return (
+            (2 * t3 - 3 * t2 + 1) * self.lut_m[j]
+            + (t3 - 2 * t2 + t) * h * self.lut_slope[j]
+            + (3 * t2 - 2 * t3) * self.lut_m[j + 1]
+            + (t3 - t2) * h * self.lut_slope[j + 1]
+        )
 
     def range_to_raw(self, range_m: np.ndarray) -> np.ndarray:
         """Raw (fractional counts) whose PCHIP range is ``range_m`` (inside the table)."""

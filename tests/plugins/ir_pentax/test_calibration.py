@@ -120,30 +120,58 @@ def _lut_error(table: CalibrationTable, s: int) -> tuple[np.ndarray, np.ndarray]
 
 
 @pytest.mark.parametrize("s", range(8))
-def test_lut_agrees_with_interpolation_within_1cm_up_to_4m(table, s):
+def test_lut_agrees_with_interpolation_within_1cm_inside_the_table(table, s):
     cubic, err = _lut_error(table, s)
-    assert err[cubic <= 4.0].max() < 0.01
+    assert len(cubic) > 1000
+    assert err.max() < 0.01
+    # every span between two entries lies inside one cubic piece, so the Hermite through
+    # the entries' ranges and slopes is that piece: agreement to rounding, not just 1 cm
+    assert err.max() < 1e-9
 
 
-def test_lut_beyond_4m_misses_1cm_because_of_its_64_count_step(table):
-    """Not loosened silently: with entries 32 us apart the far end cannot make 1 cm.
+def _chord_error(table: CalibrationTable, s: int) -> np.ndarray:
+    """|chord between the LUT's entries - PCHIP| over the sweep (a range-only table)."""
+    cal = table.sensor(s)
+    raw = sweep(cal)
+    chord = np.interp(raw, cal.lut_raw, cal.lut_m)
+    return np.abs(chord - table.interpolate(s, raw)[0])
+
+
+def test_a_range_only_table_would_miss_1cm_at_the_far_end(table):
+    """Why each entry carries its slope: a chord over 64 counts cuts across the far end.
 
     From 14 ft on the curve bends within less than one LUT step (s3: 29 counts from 14 to
-    15 ft, s8: 28 from 15 to 16), so a chord over a step cuts across the bend, even with
-    the calibration points themselves as entries. Measured maximum: 4.6 cm (s3), a fifth of
-    Table 3.1's 0.22 m standard deviation at 4.8 m (without the points as entries: 10.4 cm).
-    An 8-count step makes 1 cm everywhere, showing that the step, not the code, is the limit.
+    15 ft, s8: 28 from 15 to 16), so a straight line between two entries misses the curve,
+    even with the calibration points themselves as entries. An 8-count step would make 1 cm
+    with chords, at eight times the entries.
     """
-    worst = {s: _lut_error(table, s)[1].max() for s in range(8)}
+    worst = {s: _chord_error(table, s).max() for s in range(8)}
     print(
-        "\nmax |LUT - PCHIP| per sensor, m:",
+        "\nmax |chord LUT - PCHIP| per sensor, m:",
         {f"s{s + 1}": round(float(e), 4) for s, e in worst.items()},
     )
     assert 0.01 < max(worst.values()) < 0.05
     assert max(worst, key=worst.get) == 2  # s3, whose 14-15 ft step is 29 counts
     assert worst[0] < 0.01  # s1 never has two points closer than 56 counts
     fine = default_calibration(lut_step_raw=8)
-    assert max(_lut_error(fine, s)[1].max() for s in range(8)) < 0.01
+    assert max(_chord_error(fine, s).max() for s in range(8)) < 0.01
+    # with slopes the thesis's 64-count step is enough
+    assert max(_lut_error(table, s)[1].max() for s in range(8)) < 0.01
+
+
+def test_lut_blocks_are_raw_div_64_and_entries_hold_the_curves_slope(table):
+    for cal in table:
+        first = int(cal.raw[0]) // 64
+        starts = np.maximum(64 * (first + np.arange(len(cal.lut_block))), cal.raw[0])
+        # each 32 us block points at the last entry at or below its start
+        assert np.all(cal.lut_raw[cal.lut_block] <= starts)
+        nxt = np.minimum(cal.lut_block + 1, len(cal.lut_raw) - 1)
+        assert np.all((cal.lut_raw[nxt] > starts) | (nxt == len(cal.lut_raw) - 1))
+        # the stored slope (m per count) is the interpolant's derivative there
+        inner = cal.lut_raw[1:-1]
+        h = 1e-4
+        numeric = (cal.interpolate(inner + h) - cal.interpolate(inner - h)) / (2 * h)
+        np.testing.assert_allclose(cal.lut_slope[1:-1], numeric, rtol=1e-5, atol=1e-9)
 
 
 def test_lut_index_is_raw_div_64_and_a_floor_lookup_would_be_far_off(table):
