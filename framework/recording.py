@@ -8,11 +8,13 @@ All 2D content shares one metric space, ``world`` (metres, +y up). A static y fl
 makes the 2D view (rooted at ``/``) show +y up; views rooted at ``/world`` see true coordinates.
 Grid images carry a translation + scale transform so one pixel is one cell (rows need no flip);
 ``rr.GridMap`` reads its top row first, so its rows are flipped. Time: ``sim_time`` (duration,
-exact ns) and ``step`` (sequence); rerun keeps the current time per thread.
+exact ns) and ``step`` (sequence); rerun keeps the current time per thread, and the recorder
+keeps its own copy for the rows it buffers (vehicle pose and state, sent in columns).
 """
 
 from __future__ import annotations
 
+import math
 import re
 from collections.abc import Sequence
 from pathlib import Path
@@ -20,12 +22,19 @@ from types import TracebackType
 
 import numpy as np
 import rerun as rr
-import rerun.blueprint as rrb
 
 from framework.decisions import EMPTY, LABEL_NAMES, OCCUPIED, UNKNOWN
 from framework.geometry import Pose2D
-from framework.grid import GridGeometry, OccupancyGrid
+from framework.grid import GridGeometry, OccupancyGrid, probability_from_log_odds
+from framework.objects import MapObject
+from framework.recording_blueprint import LOCAL_MAP, OPERATOR, SPEED, STEERING, blueprint
 from framework.recording_readback import footer_error, read_entity_rows
+from framework.recording_views import (
+    VehicleWindow,
+    object_outlines,
+    object_wireframes,
+    vehicle_window_cells,
+)
 
 __all__ = [
     "LABEL_EMPTY",
@@ -47,6 +56,16 @@ GROUND_TRUTH = "world/ground_truth"
 VEHICLE = "world/vehicle"
 FOOTPRINT = "world/vehicle/footprint"
 EVENTS = "log/events"
+LOCAL_SENSOR_MAPS = "sensor"  # world/maps/sensor/<sensor>: the local sensor maps
+FUSION_LOCAL_PREFIX = "sensor."  # how the opinion pool names them (local_map_name)
+FLUSH_ROWS = 50  # buffered rows per entity before they are sent (1 s of 50 Hz poses)
+# The operator view's eye: its x is the vehicle's -y and its y the vehicle's -x, so a 2D
+# view rooted there (which draws +y down) shows the vehicle's forward up and its left left.
+OPERATOR_FROM_VEHICLE = [[0.0, -1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]
+_OBJECT_COLORS = np.array(
+    [[230, 25, 75], [60, 180, 75], [0, 130, 200], [245, 130, 48], [145, 30, 180],
+     [70, 240, 240], [240, 50, 230], [170, 110, 40]], np.uint8,
+)  # fmt: skip
 
 UNKNOWN_GREY = 128  # probability image value of never-observed cells
 RVIZ_UNKNOWN = 255  # GridMap value of never-observed cells (-1 as int8, as ROS / RViz)
@@ -69,9 +88,22 @@ def sensor_path(sensor: str, leaf: str) -> str:
     return f"world/sensors/{_name(sensor)}/{leaf}"
 
 
+def map_entity(name: str) -> str:
+    """The entity path part(s) of the map the fusion calls ``name``: the name itself
+    (``global``, ``robot_view``), except the local sensor maps, which the opinion pool names
+    ``sensor.<sensor>`` and which are recorded under ``sensor/<sensor>``. ``sensor`` alone is
+    refused (it is their parent)."""
+    if name.startswith(FUSION_LOCAL_PREFIX):
+        return f"{LOCAL_SENSOR_MAPS}/{_name(name[len(FUSION_LOCAL_PREFIX) :])}"
+    if name == LOCAL_SENSOR_MAPS:
+        raise ValueError(f"map name {name!r} is reserved for the local sensor maps' parent")
+    return _name(name)
+
+
 def map_path(name: str, leaf: str | None = None) -> str:
-    """``world/maps/<name>`` (the GridMap) or ``world/maps/<name>/<leaf>``."""
-    base = f"{MAPS}/{_name(name)}"
+    """``world/maps/<entity>`` (the GridMap) or ``world/maps/<entity>/<leaf>``, with
+    ``<entity>`` = :func:`map_entity` of the fusion's map name ``name``."""
+    base = f"{MAPS}/{map_entity(name)}"
     return base if leaf is None else f"{base}/{leaf}"
 
 
@@ -167,7 +199,12 @@ class Recorder:
         self._rec: rr.RecordingStream | None = None
         self._map_names: list[str] = []
         self._series_named: set[str] = set()
-        self._footprint: tuple[float, float] | None = None
+        self._footprint: tuple[float, ...] | None = None
+        self._local_window: VehicleWindow | None = None
+        self._now_ns: int | None = None
+        self._step: int | None = None
+        self._time_sent = self._step_sent = True
+        self._buffers: dict[str, _Rows] = {}
         if not self.enabled:
             return
         rec = rr.RecordingStream(app_id, recording_id=recording_id)
@@ -176,18 +213,37 @@ class Recorder:
         rec.log(WORLD, rr.Transform3D(scale=[1.0, -1.0, 1.0]), static=True)
         rec.log(WORLD, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         rec.log(MAPS, rr.AnnotationContext(_ANNOTATIONS), static=True)
+        rec.log(OPERATOR, rr.Transform3D(mat3x3=OPERATOR_FROM_VEHICLE), static=True)
+        for path, name in ((SPEED, "speed (m/s)"), (STEERING, "steering angle (deg)")):
+            rec.log(path, rr.SeriesLines(names=[name]), static=True)
 
     # -- time ---------------------------------------------------------------------------
 
     def set_time(self, stamp_ns: int) -> None:
         """Set ``sim_time`` (duration timeline) to ``stamp_ns`` nanoseconds, exactly."""
         if self._rec is not None:
-            self._rec.set_time(SIM_TIME, duration=np.timedelta64(int(stamp_ns), "ns"))
+            self._now_ns = int(stamp_ns)
+            self._time_sent = False
 
     def set_step(self, step: int) -> None:
         """Set the ``step`` sequence timeline (fusion cycle number)."""
         if self._rec is not None:
-            self._rec.set_time(STEP, sequence=int(step))
+            self._step = int(step)
+            self._step_sent = False
+
+    def _log(self, path: str, *archetypes: rr.AsComponents, static: bool = False) -> None:
+        """``log`` at the current time. The time is handed to rerun only when a row needs it:
+        the runner sets it for every observation, most of which log nothing (~30 us saved
+        each)."""
+        assert self._rec is not None
+        if not static:
+            if not self._time_sent and self._now_ns is not None:
+                self._rec.set_time(SIM_TIME, duration=np.timedelta64(self._now_ns, "ns"))
+                self._time_sent = True
+            if not self._step_sent and self._step is not None:
+                self._rec.set_time(STEP, sequence=self._step)
+                self._step_sent = True
+        self._rec.log(path, *archetypes, static=static)
 
     # -- static world and calibration -----------------------------------------------------
 
@@ -205,13 +261,13 @@ class Recorder:
         if truth is not None and geometry is None:
             raise ValueError("log_world: a ground-truth grid needs its geometry to be placed")
         strips = [np.asarray(o, np.float64).reshape(-1, 2) for o in outlines]
-        self._rec.log(OBJECTS, rr.LineStrips2D(strips, colors=(200, 60, 60)), static=True)
+        self._log(OBJECTS, rr.LineStrips2D(strips, colors=(200, 60, 60)), static=True)
         if truth is None or geometry is None:
             return
         occ = _check_shape(truth, geometry, "ground truth").astype(np.float64)
         grey = np.rint(255.0 * (1.0 - np.clip(occ, 0.0, 1.0))).astype(np.uint8)
         image = rr.Image(grey, color_model="L", draw_order=-20.0)
-        self._rec.log(GROUND_TRUTH, _pixel_transform(geometry), image, static=True)
+        self._log(GROUND_TRUTH, _pixel_transform(geometry), image, static=True)
 
     def log_sensor_mounting(
         self, sensor: str, origins_m: np.ndarray, angles_rad: np.ndarray
@@ -226,7 +282,7 @@ class Recorder:
         labels = [str(i) for i in range(len(origins))]
         points = rr.Points2D(origins, labels=labels, show_labels=False, colors=(30, 120, 220))
         arrows = rr.Arrows2D(origins=origins, vectors=vectors, colors=(30, 120, 220))
-        self._rec.log(f"{VEHICLE}/{_name(sensor)}/mount", points, arrows, static=True)
+        self._log(f"{VEHICLE}/{_name(sensor)}/mount", points, arrows, static=True)
 
     # -- per tick -------------------------------------------------------------------------
 
@@ -236,23 +292,21 @@ class Recorder:
         footprint_m: tuple[float, float] | None = None,
         footprint_center_m: tuple[float, float] = (0.0, 0.0),
     ) -> None:
-        """``world/vehicle`` pose (metres, radians CCW); children follow it. ``footprint_m``
-        (length along heading, width) is drawn as a box centred on ``footprint_center_m``
-        in the vehicle frame (e.g. ahead of a rear-axle origin)."""
+        """``world/vehicle`` pose (metres, radians CCW, as a translation and a quaternion about
+        z); children follow it. Buffered: sent in columns every :data:`FLUSH_ROWS` poses and
+        on :meth:`flush`. ``footprint_m`` (length along heading, width) is drawn as a box
+        centred on ``footprint_center_m`` in the vehicle frame (e.g. ahead of a rear axle)."""
         if self._rec is None:
             return
-        rotation = rr.RotationAxisAngle(axis=[0.0, 0.0, 1.0], radians=float(pose.theta))
-        self._rec.log(
-            VEHICLE,
-            rr.Transform3D(translation=[pose.x, pose.y, 0.0], rotation_axis_angle=rotation),
-        )
+        half = 0.5 * float(pose.theta)
+        self._buffer(VEHICLE, (pose.x, pose.y, 0.0, 0.0, 0.0, math.sin(half), math.cos(half)))
         key = None if footprint_m is None else (*map(float, footprint_m), *footprint_center_m)
         if key is not None and key != self._footprint:
             self._footprint = key
             box = rr.Boxes2D(
                 centers=[list(footprint_center_m)], sizes=[key[:2]], colors=(90, 90, 90)
             )
-            self._rec.log(FOOTPRINT, box, static=True)
+            self._log(FOOTPRINT, box, static=True)
 
     def log_raw(self, sensor: str, values: np.ndarray) -> None:
         """``raw/<sensor>``: one scalar series per channel, all channels in one call."""
@@ -263,8 +317,74 @@ class Recorder:
         if path not in self._series_named:
             self._series_named.add(path)
             names = [f"{sensor}[{i}]" for i in range(len(vals))]
-            self._rec.log(path, rr.SeriesLines(names=names), static=True)
-        self._rec.log(path, rr.Scalars(vals))
+            self._log(path, rr.SeriesLines(names=names), static=True)
+        self._log(path, rr.Scalars(vals))
+
+    def log_vehicle_state(self, speed_m_s: float, steering_rad: float) -> None:
+        """``vehicle/speed_m_s`` (signed, m/s) and ``vehicle/steering_deg`` (front-wheel
+        angle, degrees, positive left): one scalar each, buffered like the pose."""
+        if self._rec is None:
+            return
+        self._buffer(SPEED, (float(speed_m_s),))
+        self._buffer(STEERING, (math.degrees(float(steering_rad)),))
+
+    def log_local_map(self, grid: OccupancyGrid, pose: Pose2D, window: VehicleWindow) -> None:
+        """``world/vehicle/local_map``: the map ``grid`` seen from ``pose`` (the vehicle's),
+        ``window.depth_m`` ahead and ``window.half_width_m`` either side, resampled into the
+        vehicle frame (nearest cell) as ``255 * (1 - P)`` (unobserved and off-grid 128), with
+        a static transform placing pixel ``[j, i]`` at vehicle ``x = i res``,
+        ``y = -half_width + j res`` (fig. 3.27). The blueprint shows it forward up."""
+        if self._rec is None:
+            return
+        flat, inside = vehicle_window_cells(grid.geometry, (pose.x, pose.y, pose.theta), window)
+        lo = grid.log_odds.reshape(-1)[flat]
+        grey = np.rint(255.0 * (1.0 - probability_from_log_odds(lo))).astype(np.uint8)
+        grey[~(inside & grid.observed.reshape(-1)[flat])] = UNKNOWN_GREY
+        if window != self._local_window:
+            self._local_window = window
+            res = window.resolution_m
+            place = rr.Transform3D(
+                translation=[0.0, -window.half_width_m, 0.0], scale=[res, res, 1]
+            )
+            self._log(LOCAL_MAP, place, static=True)
+        self._log(LOCAL_MAP, rr.Image(grey, color_model="L", draw_order=-10.0))
+
+    def log_map_objects(self, name: str, objects: list[MapObject], height_m: float) -> None:
+        """The objects found in map ``name``'s decision (fig. 3.43-3.44), coloured by index:
+        ``world/maps/<name>/objects``, their outlines and holes as 2D segments (metres),
+        their centres as points labelled ``#i length x width m``, and the columns
+        ``centre_x_m``, ``centre_y_m``, ``length_m``, ``width_m``, ``angle_deg`` (one value
+        per object); ``.../wireframes``, the outlines extruded from z = 0 to ``height_m`` as
+        3D segments (the 3D view's pseudo-3-D display)."""
+        if self._rec is None:
+            return
+        outlines, owner2 = object_outlines(objects)
+        frames, owner3 = object_wireframes(objects, height_m)
+        palette = _OBJECT_COLORS
+        centres = np.array([o.centre_m for o in objects], np.float64).reshape(-1, 2)
+        labels = [f"#{i} {o.size_m[0]:.2f} x {o.size_m[1]:.2f} m" for i, o in enumerate(objects)]
+        columns = {
+            "centre_x_m": centres[:, 0],
+            "centre_y_m": centres[:, 1],
+            "length_m": np.array([o.size_m[0] for o in objects], np.float64),
+            "width_m": np.array([o.size_m[1] for o in objects], np.float64),
+            "angle_deg": np.array([o.angle_deg for o in objects], np.float64),
+        }
+        index = np.arange(len(objects))
+        self._log(
+            map_path(name, "objects"),
+            rr.LineStrips2D(outlines, colors=palette[owner2 % len(palette)], draw_order=2.0),
+            rr.Points2D(
+                centres,
+                colors=palette[index % len(palette)],
+                labels=labels,
+                radii=-3.0,
+                draw_order=3.0,
+            ),  # fmt: skip
+            rr.AnyValues(**columns),
+        )
+        strips3 = rr.LineStrips3D(frames, colors=palette[owner3 % len(palette)])
+        self._log(map_path(name, "wireframes"), strips3)
 
     def log_sensor_view(
         self,
@@ -287,9 +407,9 @@ class Recorder:
         colors = np.where(ok[:, None], [[255, 150, 0, 255]], [[150, 150, 150, 90]])
         strips = np.stack([origins, ends], axis=1)[drawn]
         beams = rr.LineStrips2D(strips, colors=colors[drawn].astype(np.uint8))
-        self._rec.log(sensor_path(sensor, "beams"), beams)
+        self._log(sensor_path(sensor, "beams"), beams)
         hits = rr.Points2D(ends[drawn & ok], colors=(255, 60, 0), radii=-2.0)
-        self._rec.log(sensor_path(sensor, "hits"), hits)
+        self._log(sensor_path(sensor, "hits"), hits)
 
     def log_beam_windows(
         self,
@@ -307,7 +427,7 @@ class Recorder:
         top = float(np.nanmax(mass)) if mass.size else 0.0
         colors = _colormap(mass / top if top > 0 else mass)
         points = rr.Points2D(centers, radii=0.45 * resolution_m, colors=colors, draw_order=5.0)
-        self._rec.log(sensor_path(sensor, "pdf"), points, rr.AnyValues(mass=mass))
+        self._log(sensor_path(sensor, "pdf"), points, rr.AnyValues(mass=mass))
 
     def log_map(self, name: str, grid: OccupancyGrid) -> None:
         """``world/maps/<name>``: GridMap of P(occ) 0..100 (255 unknown, RViz colours), and
@@ -316,7 +436,8 @@ class Recorder:
             return
         geo = grid.geometry
         if name not in self._map_names:
-            self._map_names.append(_name(name))
+            map_entity(name)  # refuses a bad name before anything is logged
+            self._map_names.append(name)
         occ = np.ascontiguousarray(np.flipud(occupancy_percent(grid)))  # GridMap: top row first
         fmt = rr.components.ImageFormat(
             width=geo.width, height=geo.height, color_model="L", channel_datatype="U8"
@@ -328,9 +449,9 @@ class Recorder:
             translation=[geo.origin_x_m, geo.origin_y_m, 0.0],
             colormap=rr.components.Colormap.RvizMap,
         )
-        self._rec.log(map_path(name), gridmap)
+        self._log(map_path(name), gridmap)
         image = rr.Image(probability_grey(grid), color_model="L", draw_order=-10.0)
-        self._rec.log(map_path(name, "probability"), _pixel_transform(geo), image)
+        self._log(map_path(name, "probability"), _pixel_transform(geo), image)
 
     def log_decision(self, name: str, labels: np.ndarray, geometry: GridGeometry) -> None:
         """``world/maps/<name>/decision``: LABEL_* per cell as a segmentation image (empty
@@ -339,21 +460,21 @@ class Recorder:
             return
         lab = _check_shape(labels, geometry, "decision labels").astype(np.uint8)
         image = rr.SegmentationImage(lab, draw_order=-5.0)
-        self._rec.log(map_path(name, "decision"), _pixel_transform(geometry), image)
+        self._log(map_path(name, "decision"), _pixel_transform(geometry), image)
 
     def log_scalars(self, values: dict[str, float]) -> None:
         """``metrics/<key>`` scalars (keys may contain ``/``); one log call per key."""
         if self._rec is None:
             return
         for key, value in values.items():
-            self._rec.log(_metric_path(key), rr.Scalars(float(value)))
+            self._log(_metric_path(key), rr.Scalars(float(value)))
 
     def log_text(self, level: str, text: str) -> None:
         """``log/events``: a text line; level like ``info``, ``warning``, ``error``."""
         if self._rec is None:
             return
         lvl = _LEVELS.get(level.lower(), level.upper())
-        self._rec.log(EVENTS, rr.TextLog(text, level=lvl))
+        self._log(EVENTS, rr.TextLog(text, level=lvl))
 
     # -- viewer layout and lifetime ----------------------------------------------------------
 
@@ -364,7 +485,41 @@ class Recorder:
         if self._rec is None:
             return
         names = list(dict.fromkeys([*self._map_names, *map_names]))
-        self._rec.send_blueprint(blueprint(names))
+        self._rec.send_blueprint(blueprint(names, map_path))
+
+    # -- buffered rows -------------------------------------------------------------------------
+
+    def _buffer(self, path: str, values: tuple[float, ...]) -> None:
+        """Keep one row of ``path`` at the current time; rows go out in columns (one
+        ``send_columns`` instead of one ``log`` each: a Transform3D ``log`` costs ~0.3 ms)."""
+        rows = self._buffers.get(path)
+        if rows is not None and (rows.stepped != (self._step is not None)):
+            self._send(path)
+            rows = None
+        if rows is None:
+            rows = self._buffers[path] = _Rows(self._step is not None)
+        rows.add(self._now_ns or 0, self._step, values)
+        if len(rows.values) >= FLUSH_ROWS:
+            self._send(path)
+
+    def _send(self, path: str) -> None:
+        rows = self._buffers.pop(path, None)
+        if rows is None or not rows.values or self._rec is None:
+            return
+        vals = np.asarray(rows.values, np.float64)
+        indexes = [rr.TimeColumn(SIM_TIME, duration=np.asarray(rows.stamps, "timedelta64[ns]"))]
+        if rows.stepped:
+            indexes.append(rr.TimeColumn(STEP, sequence=np.asarray(rows.steps, np.int64)))
+        if path == VEHICLE:
+            columns = rr.Transform3D.columns(translation=vals[:, :3], quaternion=vals[:, 3:])
+        else:
+            columns = rr.Scalars.columns(scalars=vals[:, 0])
+        self._rec.send_columns(path, indexes=indexes, columns=columns)
+
+    def flush(self) -> None:
+        """Send every buffered row now (the runner calls it when it logs the maps)."""
+        for path in list(self._buffers):
+            self._send(path)
 
     def close(self) -> None:
         """Flush and disconnect; afterwards the file is complete. Idempotent. Sets
@@ -373,6 +528,9 @@ class Recorder:
         rec, self._rec = self._rec, None
         if rec is None:
             return
+        self._rec = rec
+        self.flush()
+        self._rec = None
         viewer_error = None
         try:
             rec.flush()
@@ -393,22 +551,19 @@ class Recorder:
         self.close()
 
 
-def blueprint(map_names: Sequence[str] = ()) -> rrb.Blueprint:
-    """The gridfuse layout. The 2D view is rooted at ``/`` so the y flip on ``world`` applies
-    and hides the GridMaps (3D-only); the 3D view, rooted at ``/world``, hides the rasters."""
-    hide_gridmaps = [f"- /{map_path(n)}" for n in map_names]
-    hide_rasters = [
-        f"- /{map_path(n, leaf)}" for n in map_names for leaf in ("probability", "decision")
-    ]
-    view2d = rrb.Spatial2DView(name="world", origin="/", contents=["+ /world/**", *hide_gridmaps])
-    view3d = rrb.Spatial3DView(
-        name="world 3D (GridMap)",
-        origin="/world",
-        contents=["+ /world/**", f"- /{GROUND_TRUTH}", *hide_rasters],
-    )
-    plots = rrb.Vertical(
-        rrb.TimeSeriesView(name="metrics", origin="/metrics"),
-        rrb.TimeSeriesView(name="raw", origin="/raw"),
-        rrb.TextLogView(name="events", origin="/log"),
-    )
-    return rrb.Blueprint(rrb.Horizontal(rrb.Tabs(view2d, view3d), plots, column_shares=[3, 2]))
+class _Rows:
+    """Buffered rows of one entity: sim_time stamps (ns), steps (if set) and values."""
+
+    __slots__ = ("stamps", "stepped", "steps", "values")
+
+    def __init__(self, stepped: bool) -> None:
+        self.stepped = stepped
+        self.stamps: list[int] = []
+        self.steps: list[int] = []
+        self.values: list[tuple[float, ...]] = []
+
+    def add(self, stamp_ns: int, step: int | None, values: tuple[float, ...]) -> None:
+        self.stamps.append(stamp_ns)
+        if step is not None:
+            self.steps.append(step)
+        self.values.append(values)

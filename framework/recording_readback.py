@@ -3,12 +3,14 @@
 Built on ``rerun.chunk.RrdReader`` (rerun-sdk 0.41). The file must be complete (the
 ``Recorder`` closed): without its footer ``RrdReader.store()`` refuses it. Entity paths may be
 given with or without the leading ``/``; component names are ``Archetype:field`` as stored in
-the chunks, e.g. ``GridMap:data`` or ``Image:buffer``.
+the chunks, e.g. ``GridMap:data`` or ``Image:buffer``; ``AnyValues`` columns are bare names
+(``mass``). :func:`component_rows` and :func:`static_value` read values back.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import pyarrow as pa
 from rerun.chunk import Chunk, RrdReader
@@ -69,6 +71,41 @@ def timeline_values(path: str | Path, entity: str, timeline: str = "sim_time") -
                 column = column.cast(pa.int64())
             values.extend(int(v) for v in column.to_pylist() if v is not None)
     return sorted(values)
+
+
+def component_rows(
+    path: str | Path, entity: str, component: str, timeline: str = "sim_time"
+) -> list[tuple[int | None, Any]]:
+    """``(time, value)`` of every temporal row of ``entity`` where ``component`` is set,
+    sorted by ``timeline`` (ns for ``sim_time``; rows without it first, ``None``); a value
+    is the row's list of instances, e.g. one ``[x, y, z]`` per translation."""
+    rows: list[tuple[int | None, Any]] = []
+    for chunk in entity_chunks(path, entity):
+        if chunk.is_static:
+            continue
+        batch = chunk.to_record_batch()
+        if component not in batch.schema.names:
+            continue
+        values = batch.column(component).to_pylist()
+        times: list[int | None] = [None] * len(values)
+        if timeline in batch.schema.names:
+            column = batch.column(timeline)
+            if pa.types.is_duration(column.type) or pa.types.is_timestamp(column.type):
+                column = column.cast(pa.int64())
+            times = column.to_pylist()
+        rows.extend((t, v) for t, v in zip(times, values, strict=True) if v is not None)
+    return sorted(rows, key=lambda r: (r[0] is not None, r[0] or 0))
+
+
+def static_value(path: str | Path, entity: str, component: str) -> Any:
+    """The static value of ``entity``'s ``component`` (its list of instances), or None."""
+    for chunk in entity_chunks(path, entity):
+        batch = chunk.to_record_batch()
+        if chunk.is_static and component in batch.schema.names:
+            values = [v for v in batch.column(component).to_pylist() if v is not None]
+            if values:
+                return values[-1]
+    return None
 
 
 def footer_error(path: Path) -> str | None:

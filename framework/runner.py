@@ -14,10 +14,11 @@ from typing import TextIO
 import numpy as np
 
 from framework.assembly import Assembly
-from framework.beam_update import rasterize_beam, warm_up
+from framework.beam_update import warm_up
 from framework.blackboard import Blackboard, DropReason
 from framework.clock import SimulatedClock, WallClock
 from framework.metrics import RadialProfile, radial_profile
+from framework.objects import find_objects
 from framework.observations import (
     PoseObservation,
     RangeObservation,
@@ -26,6 +27,7 @@ from framework.observations import (
 )
 from framework.pose_track import PoseTrack
 from framework.recording import Recorder
+from framework.recording_views import VehicleWindow, window_cells
 from framework.sensors import TOPIC_POSE, TOPIC_RANGE, TOPIC_RAW, LogicalSensor
 from framework.summary import RunSummary
 
@@ -103,8 +105,8 @@ class Runner:
                 heapq.heappush(schedule, (stamp + sensor.period_ns, order, sensor))  # type: ignore[operator]
             self._deliver(self.board.release(self._watermark(stamp)))
             self.counters.steps += 1
-            if self.counters.steps % self.asm.config.recording.maps_every_n_steps == 0:
-                self._record_maps(stamp)
+            if self.rec.enabled:
+                self._record_step(stamp)
             if self.progress is not None and time.perf_counter() - last_progress > 0.5:
                 last_progress = time.perf_counter()
                 self._print_progress(stamp, last_progress - t0)
@@ -188,31 +190,22 @@ class Runner:
             self._record_view(obs, step.origins_world, step.angles_world)
 
     def _record_view(self, obs: RangeObservation, origins: np.ndarray, angles: np.ndarray) -> None:
+        """Beams, hits and the sensor-model window cells of one view, in bulk (no per-beam
+        Python with ``center_point``)."""
         self.rec.log_sensor_view(obs.source, origins, angles, obs.ranges_m, obs.valid)
         model = self.asm.models.get(obs.source)
-        if model is None:
+        valid = np.asarray(obs.valid, dtype=bool)
+        if model is None or not valid.any():
             return
-        geo, valid = self.asm.geometry, np.asarray(obs.valid, dtype=bool)
+        geo = self.asm.geometry
         win = model.windows(np.asarray(obs.ranges_m)[valid])
-        cells, masses = [], []
-        for k, (o, a) in enumerate(zip(origins[valid], angles[valid], strict=True)):
-            c, m = rasterize_beam(
-                geo,
-                o,
-                a,
-                win.window_start_m[k],
-                win.masses[k, : win.n_bins[k]],
-                win.bin_width_m,
-                self.asm.config.fusion.rasterizer,
-            )
-            cells.append(c)
-            masses.append(m)
-        if cells:
+        cells, masses = window_cells(
+            geo, origins[valid], angles[valid], win.window_start_m, win.masses, win.n_bins,
+            win.bin_width_m, self.asm.config.fusion.rasterizer,
+        )  # fmt: skip
+        if len(cells):
             self.rec.log_beam_windows(
-                obs.source,
-                geo.cell_to_world(np.concatenate(cells)),
-                np.concatenate(masses),
-                geo.resolution_m,
+                obs.source, geo.cell_to_world(cells), masses, geo.resolution_m
             )
 
     # -- snapshots, recording, end of run -----------------------------------------------------
@@ -228,7 +221,25 @@ class Runner:
                 self.asm.fusion.global_map, cfg.center_m, cfg.ring_width_m, cfg.max_radius_m
             )
 
-    def _record_maps(self, stamp_ns: int) -> None:
+    def _record_step(self, stamp_ns: int) -> None:
+        """After each step: the vehicle's state, the local map and the maps, each at its
+        configured rate (``recording``: ``*_every_n_steps``)."""
+        cfg, step = self.asm.config.recording, self.counters.steps
+        self.rec.set_time(stamp_ns)
+        if cfg.vehicle_state:
+            state = self.asm.vehicle.state(stamp_ns)
+            self.rec.log_vehicle_state(state.speed_m_s, state.steering_rad)
+        every_local, last = cfg.local_map_every_n_steps, self.poses.last_stamp
+        if every_local is not None and step % every_local == 0 and last is not None:
+            res = self.asm.geometry.resolution_m
+            window = VehicleWindow(cfg.depth_of_view_m, cfg.local_map_half_width_m, res)
+            self.rec.log_local_map(self.asm.fusion.global_map, self.poses.at(last), window)
+        if step % cfg.maps_every_n_steps == 0:
+            self._record_maps(stamp_ns)
+
+    def _record_maps(self, stamp_ns: int, final: bool = False) -> None:
+        """Every map, the global decision, counts, and (``objects_every_n_maps``) the objects
+        of the decision; ``final``: the last logging of the run (objects always)."""
         if not self.rec.enabled:
             return
         self.rec.set_time(stamp_ns)
@@ -237,6 +248,12 @@ class Runner:
         global_map = self.asm.fusion.global_map
         labels = self.asm.decision.decide(global_map)
         self.rec.log_decision("global", labels, self.asm.geometry)
+        cfg = self.asm.config.recording
+        every = cfg.objects_every_n_maps
+        if every is not None and (final or self.counters.recorded_steps % every == 0):
+            objects = find_objects(labels, self.asm.geometry)
+            self.rec.log_map_objects("global", objects, cfg.object_height_m)
+        self.rec.flush()
         counts = np.bincount(labels.ravel(), minlength=3)
         self.rec.log_scalars(
             {
@@ -289,7 +306,7 @@ class Runner:
         self._profile("end")
         every = self.asm.config.recording.maps_every_n_steps
         if changed or self.counters.steps % every != 0 or self.counters.recorded_steps == 0:
-            self._record_maps(self.clock.now_ns)
+            self._record_maps(self.clock.now_ns, final=True)
         for s in self.asm.sensors:
             s.close()
         wall_s = time.perf_counter() - t0

@@ -47,5 +47,8 @@ run:
   duration_s: 120.0
   seed: 0
 
-recording:
-  maps_every_n_steps: 500
+recording:                    # a step is 20 ms here (the encoders' period)
+  maps_every_n_steps: 50      # maps every simulated second
+  objects_every_n_maps: 5     # objects every 5 s (~25 ms each to find)
+  local_map_every_n_steps: 10 # the operator's local map every 0.2 s
+  depth_of_view_m: 5.0        # fig. 3.27: 3 or 5 m ahead

@@ -57,10 +57,35 @@ class RunConfig(BaseModel):
 
 
 class RecordingConfig(BaseModel):
+    """What goes to rerun, and how often (docs/recording.md). A step is one clock tick."""
+
     model_config = STRICT
-    maps_every_n_steps: int = Field(1, gt=0, description="Log the maps every N steps (+ last).")
+    maps_every_n_steps: int = Field(
+        1, gt=0, description="Log every map and the global decision every N steps (+ last)."
+    )
     beams: bool = Field(True, description="Log every beam and its pdf window.")
     raw: bool = Field(True, description="Log the raw readings.")
+    vehicle_state: bool = Field(
+        True, description="Log the vehicle's speed (m/s) and steering angle (deg) every step."
+    )
+    local_map_every_n_steps: int | None = Field(
+        5, gt=0, description="Log the local map in the vehicle frame every N steps; null: never."
+    )
+    depth_of_view_m: float = Field(
+        5.0, gt=0, le=50, description="How far ahead of the vehicle the local map reaches, m."
+    )
+    local_map_half_width_m: float = Field(
+        2.5, gt=0, le=50, description="How far the local map reaches either side, m."
+    )
+    objects_every_n_maps: int | None = Field(
+        1,
+        gt=0,
+        description="Log the objects of the decided global map with every Nth logging of "
+        "the maps (+ last); null: never. Finding them takes ~25 ms on a 250 x 200 grid.",
+    )
+    object_height_m: float = Field(
+        0.5, gt=0, le=10, description="Height of the objects' wire frames in the 3D view, m."
+    )
 
 
 class SnapshotConfig(BaseModel):
