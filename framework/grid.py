@@ -22,7 +22,8 @@ def logit(p: float) -> float:
 def probability_from_log_odds(log_odds: np.ndarray) -> np.ndarray:
     """Elementwise ``1 / (1 + exp(-L))`` as float32; exact 0.5 where ``L == 0``."""
     lo = np.asarray(log_odds, dtype=np.float32)
-    return (1.0 / (1.0 + np.exp(-lo))).astype(np.float32)
+    with np.errstate(over="ignore"):  # exp(-L) = inf below L = -88.7 gives exactly 0
+        return (1.0 / (1.0 + np.exp(-lo))).astype(np.float32)
 
 
 @dataclass(frozen=True, slots=True)

@@ -44,7 +44,7 @@ decision:
   threshold: 0.6
 
 run:
-  duration_s: 120.0
+  duration_s: 45.0            # one loop (about 37 s) and a little: drift grows with every turn
   seed: 0
 
 recording:                    # a step is 20 ms here (the encoders' period)
