@@ -21,6 +21,7 @@ from pathlib import Path
 from types import TracebackType
 
 import numpy as np
+import pyarrow as pa
 import rerun as rr
 
 from framework.decisions import EMPTY, LABEL_NAMES, OCCUPIED, UNKNOWN
@@ -354,8 +355,8 @@ class Recorder:
         ``world/maps/<name>/objects``, their outlines and holes as 2D segments (metres),
         their centres as points labelled ``#i length x width m``, and the columns
         ``centre_x_m``, ``centre_y_m``, ``length_m``, ``width_m``, ``angle_deg`` (one value
-        per object); ``.../wireframes``, the outlines extruded from z = 0 to ``height_m`` as
-        3D segments (the 3D view's pseudo-3-D display)."""
+        per object, empty without objects); ``.../wireframes``, the outlines extruded from
+        z = 0 to ``height_m`` as 3D segments (the 3D view's pseudo-3-D display)."""
         if self._rec is None:
             return
         outlines, owner2 = object_outlines(objects)
@@ -371,18 +372,15 @@ class Recorder:
             "angle_deg": np.array([o.angle_deg for o in objects], np.float64),
         }
         index = np.arange(len(objects))
-        self._log(
-            map_path(name, "objects"),
-            rr.LineStrips2D(outlines, colors=palette[owner2 % len(palette)], draw_order=2.0),
-            rr.Points2D(
-                centres,
-                colors=palette[index % len(palette)],
-                labels=labels,
-                radii=-3.0,
-                draw_order=3.0,
-            ),  # fmt: skip
-            rr.AnyValues(**columns),
-        )
+        path = map_path(name, "objects")
+        outline = rr.LineStrips2D(outlines, colors=palette[owner2 % len(palette)], draw_order=2.0)
+        centre = rr.Points2D(
+            centres, colors=palette[index % len(palette)], labels=labels, radii=-3.0,
+            draw_order=3.0,
+        )  # fmt: skip
+        # arrow arrays: rerun drops an empty numpy column, which would leave the last ones
+        values = rr.AnyValues(**{k: pa.array(v, pa.float64()) for k, v in columns.items()})
+        self._log(path, outline, centre, values)
         strips3 = rr.LineStrips3D(frames, colors=palette[owner3 % len(palette)])
         self._log(map_path(name, "wireframes"), strips3)
 

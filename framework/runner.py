@@ -65,6 +65,7 @@ class Runner:
         self.events: list[str] = []
         self.startup_s = 0.0
         self._parked: deque[RangeObservation] = deque()  # views waiting for their pose
+        self._objects_logged = True  # the last maps recorded came with their objects
         self.profiles: dict[str, RadialProfile] = {}
         report = asm.config.report.radial_profile
         self._snapshots = sorted(
@@ -250,7 +251,8 @@ class Runner:
         self.rec.log_decision("global", labels, self.asm.geometry)
         cfg = self.asm.config.recording
         every = cfg.objects_every_n_maps
-        if every is not None and (final or self.counters.recorded_steps % every == 0):
+        self._objects_logged = every is None or final or self.counters.recorded_steps % every == 0
+        if every is not None and self._objects_logged:
             objects = find_objects(labels, self.asm.geometry)
             self.rec.log_map_objects("global", objects, cfg.object_height_m)
         self.rec.flush()
@@ -299,13 +301,15 @@ class Runner:
     def _finish(self, t0: float) -> RunSummary:
         end = self.duration_ns
         self.clock.now_ns = max(self.clock.now_ns, end - 1)
+        fused = self.counters.beams
         self._deliver(self.board.flush())
         self._fuse_parked(final=True)
-        changed = self.asm.fusion.finish()
+        changed = self.asm.fusion.finish() or self.counters.beams != fused
         self._take_snapshots_before(end)
         self._profile("end")
         every = self.asm.config.recording.maps_every_n_steps
-        if changed or self.counters.steps % every != 0 or self.counters.recorded_steps == 0:
+        stale = self.counters.steps % every != 0 or not self._objects_logged
+        if changed or stale or self.counters.recorded_steps == 0:
             self._record_maps(self.clock.now_ns, final=True)
         for s in self.asm.sensors:
             s.close()

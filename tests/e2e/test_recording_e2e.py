@@ -1,5 +1,6 @@
 """The cylinder run's .rrd read back: the README's entity paths exist, one map row per
-recorded step, static data static, stamps on the sim_time timeline."""
+recorded step, static data static, stamps on the sim_time timeline, the operator's views
+(local map, speed and steering) at their configured rates."""
 
 from __future__ import annotations
 
@@ -57,6 +58,8 @@ def test_readme_entity_paths_exist(recorded):
     for entity in readme_entity_paths():
         if entity == "world/vehicle/footprint":
             continue  # the static vehicle has no footprint
+        if entity in ("world/maps/robot_view", "world/maps/sensor/ir"):
+            continue  # opinion_pool only: tests/e2e/test_room_recording.py
         if entity == "metrics/<key>":
             entity = "metrics/observed_cells"
         assert "/" + entity.lstrip("/") in present or entity in present, entity
@@ -80,3 +83,17 @@ def test_static_and_timed_data(recorded):
     stamps = timeline_values(path, "world/sensors/ir/beams")
     assert len(stamps) == 720
     assert stamps[:3] == [0, 10_000_000, 20_000_000]
+
+
+def test_operator_views_at_their_rates(recorded):
+    path, runner = recorded
+    steps, cfg = runner.counters.steps, runner.asm.config.recording
+    assert read_entity_rows(path, "vehicle/speed_m_s", static=False) == steps  # each step
+    assert read_entity_rows(path, "vehicle/steering_deg", static=False) == steps
+    every = cfg.local_map_every_n_steps
+    # the first step (step 1) already has a pose: the sensor at the cylinder's centre
+    assert read_entity_rows(path, "world/vehicle/local_map", "Image:buffer") == steps // every
+    assert timeline_values(path, "world/vehicle/local_map", "step")[:2] == [
+        every - 1,
+        2 * every - 1,
+    ]

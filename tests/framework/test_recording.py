@@ -15,6 +15,7 @@ from rerun.chunk import RrdReader
 from framework import recording_readback as rb
 from framework.geometry import Pose2D
 from framework.grid import GridGeometry, OccupancyGrid
+from framework.objects import find_objects
 from framework.recording import (
     LABEL_EMPTY,
     LABEL_OCCUPIED,
@@ -22,6 +23,7 @@ from framework.recording import (
     Recorder,
     footer_error,
 )
+from framework.recording_views import VehicleWindow
 
 DOC = Path(__file__).resolve().parents[2] / "docs" / "recording.md"
 # Exact ns stamps, the last beyond float64's integer precision in seconds.
@@ -35,6 +37,7 @@ STATIC_PATHS = [
     "world/ground_truth",
     "world/vehicle/footprint",
     "world/vehicle/ir/mount",
+    "world/vehicle/operator",
 ]
 
 
@@ -45,6 +48,12 @@ def _grid(step: int) -> OccupancyGrid:
     grid.observed[:, : 2 + step] = True
     grid.observed[2, 3] = True
     return grid
+
+
+def _labels() -> np.ndarray:
+    labels = np.full(GEO.shape, LABEL_UNKNOWN, np.uint8)
+    labels[0, 0], labels[2, 3] = LABEL_EMPTY, LABEL_OCCUPIED
+    return labels
 
 
 def _record(path: Path | None) -> Recorder:
@@ -68,11 +77,12 @@ def _record(path: Path | None) -> Recorder:
         rec.log_beam_windows(
             "ir", np.array([[0.05, 0.05], [0.15, 0.05]]), np.array([0.25, 0.75]), GEO.resolution_m
         )
+        rec.log_vehicle_state(0.1 * step, 0.05 * step)
         if step < 2:
             rec.log_map("global", _grid(step))
-        labels = np.full(GEO.shape, LABEL_UNKNOWN, np.uint8)
-        labels[0, 0], labels[2, 3] = LABEL_EMPTY, LABEL_OCCUPIED
-        rec.log_decision("global", labels, GEO)
+            rec.log_local_map(_grid(step), Pose2D(0.0, 0.0, 0.0), VehicleWindow(0.3, 0.2, 0.1))
+            rec.log_map_objects("global", find_objects(_labels(), GEO), 0.5)
+        rec.log_decision("global", _labels(), GEO)
         rec.log_scalars({"rmse": 0.1 * step, "cells/observed": float(step)})
         rec.log_text("warning", f"step {step}")
     rec.send_blueprint()
@@ -131,7 +141,15 @@ def test_one_row_per_call(rrd: Path) -> None:
 def test_static_entities_are_static_and_the_rest_is_not(rrd: Path) -> None:
     for entity in STATIC_PATHS:
         assert rb.is_static(rrd, entity), entity
-    temporal = {"world/vehicle": 3, "world/maps/global": 2, "world/sensors/ir/hits": 3}
+    temporal = {
+        "world/vehicle": 3,
+        "world/maps/global": 2,
+        "world/sensors/ir/hits": 3,
+        "world/maps/global/objects": 2,
+        "world/maps/global/wireframes": 2,
+        "vehicle/speed_m_s": 3,
+        "vehicle/steering_deg": 3,
+    }
     for entity, rows in temporal.items():
         assert not rb.is_static(rrd, entity), entity
         assert rb.read_entity_rows(rrd, entity, static=False) == rows, entity
@@ -243,3 +261,10 @@ def test_bad_names_and_shapes_are_refused(tmp_path: Path) -> None:
             rec.log_decision("global", np.zeros((2, 2), np.uint8), GEO)
         with pytest.raises(ValueError, match="geometry"):
             rec.log_world([], np.zeros(GEO.shape), None)
+
+
+def test_no_objects_log_empty_columns(rrd: Path) -> None:
+    # one occupied cell (0.01 m2) is below find_objects' minimum area: no objects, and the
+    # columns are logged empty (not left out, which would keep the last objects' values)
+    assert _column(rrd, "world/maps/global/objects", "centre_x_m") == [[], []]
+    assert _column(rrd, "world/maps/global/wireframes", "LineStrips3D:strips") == [[], []]
