@@ -256,6 +256,64 @@ def blur_log_odds(
     return np.clip(out, min(lo.min(), l0), max(lo.max(), l0))
 
 
+def blur_log_odds_near(
+    log_odds: np.ndarray,
+    evidence: np.ndarray,
+    prior_log_odds: float,
+    cov_xy_m2: np.ndarray,
+    heading_var_rad2: float,
+    resolution_m: float,
+    rotation_center_m: tuple[float, float] | np.ndarray | None = None,
+    *,
+    origin_m: tuple[float, float] = (0.0, 0.0),
+) -> np.ndarray:
+    """:func:`blur_log_odds` computed only around the cells that carry evidence.
+
+    ``evidence`` (bool, the grid's shape) marks every cell whose log-odds may differ from
+    ``prior_log_odds``; all others must hold the prior, which the blur keeps (a fixed point).
+    The blur is taken over the evidence's bounding box grown by the blur's reach (4 standard
+    deviations of the position error, plus 4 of the heading error's arc at the farthest
+    evidence cell, plus 2 cells) and the rest of the grid is the prior. Equal to blurring the
+    whole grid up to the heading blur's resampling (its polar grid is fitted to the box) and
+    to the mass a whole-grid kernel would carry beyond 4 standard deviations; a robot view of
+    a few metres in a 25 x 20 m map costs a fraction of the whole grid.
+    """
+    lo = np.asarray(log_odds, dtype=np.float64)
+    mask = np.asarray(evidence, dtype=np.bool_)
+    if mask.shape != lo.shape:
+        raise ValueError(f"evidence mask {mask.shape} and log_odds {lo.shape} differ in shape")
+    out = np.full(lo.shape, float(prior_log_odds))
+    rows, cols = np.nonzero(mask)
+    if len(rows) == 0:
+        return out
+    res = float(resolution_m)
+    sig_xy = math.sqrt(max(float(np.linalg.eigvalsh(np.asarray(cov_xy_m2, float)).max()), 0.0))
+    far = 0.0
+    if rotation_center_m is not None:
+        c = np.asarray(rotation_center_m, dtype=np.float64).reshape(2)
+        cx, cy = (c[0] - origin_m[0]) / res, (c[1] - origin_m[1]) / res
+        far = max(
+            math.hypot(a - cx, b - cy)
+            for a in (cols.min(), cols.max() + 1)
+            for b in (rows.min(), rows.max() + 1)
+        )
+    reach = 4.0 * sig_xy / res + 4.0 * math.sqrt(max(float(heading_var_rad2), 0.0)) * far + 2.0
+    pad = int(math.ceil(min(reach, max(lo.shape))))
+    h, w = lo.shape
+    r0, r1 = max(rows.min() - pad, 0), min(rows.max() + 1 + pad, h)
+    c0, c1 = max(cols.min() - pad, 0), min(cols.max() + 1 + pad, w)
+    out[r0:r1, c0:c1] = blur_log_odds(
+        lo[r0:r1, c0:c1],
+        prior_log_odds,
+        cov_xy_m2,
+        heading_var_rad2,
+        res,
+        rotation_center_m,
+        origin_m=(origin_m[0] + c0 * res, origin_m[1] + r0 * res),
+    )
+    return out
+
+
 def _rotation_is_identity(
     shape: tuple[int, int], hv: float, center: tuple[float, float] | None
 ) -> bool:

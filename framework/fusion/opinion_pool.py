@@ -47,7 +47,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from framework.fusion.base import FusionConfig, FusionStep, FusionStrategy
-from framework.fusion.blur import blur_covariance_parts, blur_log_odds
+from framework.fusion.blur import blur_covariance_parts, blur_log_odds_near
 from framework.fusion.global_grid import update_with_view
 from framework.fusion.pool import independent_pool, linear_pool, log_odds_from_probabilities
 from framework.geometry import Pose2D, wrap_angle
@@ -228,10 +228,11 @@ class OpinionPoolFusion(FusionStrategy):
         end = self._end_pose
         center = None if end is None else (end.x, end.y)
         if cfg.registration == "global" and self._last_cov is not None:
-            robot = self._blur(robot, self._last_cov, center)
+            robot = self._blur(robot, robot != l0, self._last_cov, center)
         elif cfg.registration == "robot_centric" and self._last_cov is not None:
             motion = _motion_covariance(self._prev_close_cov, self._last_cov)
-            g.log_odds[...] = np.clip(self._blur(g.log_odds, motion, center), lo, hi)
+            blurred = self._blur(g.log_odds, g.log_odds != l0, motion, center)
+            g.log_odds[...] = np.clip(blurred, lo, hi)
         robot = np.clip(robot, lo, hi)
         self._robot_view.log_odds[...] = robot
         self._robot_view.observed[...] = observed
@@ -267,12 +268,18 @@ class OpinionPoolFusion(FusionStrategy):
         return log_odds_from_probabilities(p, g.clamp_min, g.clamp_max)
 
     def _blur(
-        self, log_odds: np.ndarray, cov3: np.ndarray, center: tuple[float, float] | None
+        self,
+        log_odds: np.ndarray,
+        evidence: np.ndarray,
+        cov3: np.ndarray,
+        center: tuple[float, float] | None,
     ) -> np.ndarray:
+        """Blur around ``evidence`` (the cells that may differ from the prior)."""
         geo = self._global.geometry
         xy, hv = blur_covariance_parts(cov3, self.config.blur_sigma_scale)
-        return blur_log_odds(
+        return blur_log_odds_near(
             log_odds,
+            evidence,
             float(self._global.prior_log_odds),
             xy,
             hv,

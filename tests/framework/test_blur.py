@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 from framework.fusion.blur import (
     blur_covariance_parts,
     blur_log_odds,
+    blur_log_odds_near,
     gaussian_kernel_1d,
     position_passes,
 )
@@ -171,3 +172,35 @@ def test_blur_covariance_parts_scale_the_standard_deviations():
     xy, hv = blur_covariance_parts(cov3, 2.0)
     assert np.allclose(xy, [[0.16, 0.02], [0.02, 0.04]])
     assert hv == pytest.approx(0.36)
+
+
+@pytest.mark.parametrize("heading_var", [0.0, math.radians(3.0) ** 2])
+def test_blur_near_the_evidence_equals_the_whole_grids_blur(heading_var):
+    rng = np.random.default_rng(5)
+    prior = math.log(0.4 / 0.6)
+    lo = np.full((150, 200), prior)
+    patch = rng.normal(0.0, 2.0, (25, 30))
+    lo[60:85, 120:150] = prior + patch
+    evidence = lo != prior
+    cov = np.array([[0.01, 0.004], [0.004, 0.02]])
+    centre = (7.0, 1.5)  # metres: the patch is 1.5-2.8 m away from it
+    args = (prior, cov, heading_var, RES, centre)
+    whole = blur_log_odds(lo, *args, origin_m=(0.5, 0.0))
+    near = blur_log_odds_near(lo, evidence, *args, origin_m=(0.5, 0.0))
+    dp = np.abs(_probability(near) - _probability(whole))
+    print(f"heading var {heading_var:.2e}: max |dP| near vs whole {dp.max():.2e}")
+    # position only: the same up to the kernel mass beyond 4 sigma; with a heading blur, up
+    # to the resampling of a polar grid fitted to the box instead of the whole grid
+    assert dp.max() < (1e-4 if heading_var == 0 else 2e-3)
+    far = np.ones(lo.shape, dtype=bool)
+    far[25:120, 85:185] = False
+    assert np.all(near[far] == prior)  # beyond the reach, exactly the prior
+    assert np.abs(near - prior).max() > 0.1  # and the evidence is there
+
+
+def test_blur_near_no_evidence_is_the_prior_and_the_mask_is_checked():
+    lo = np.zeros((10, 10))
+    out = blur_log_odds_near(lo, lo != 0, 0.0, np.eye(2) * 0.01, 0.0, RES)
+    assert np.all(out == 0.0)
+    with pytest.raises(ValueError, match="shape"):
+        blur_log_odds_near(lo, np.zeros((3, 3), bool), 0.0, np.eye(2) * 0.01, 0.0, RES)

@@ -319,8 +319,10 @@ def test_global_registration_blurs_each_new_robot_view():
     glob = _two_positions("global")
     (g1, rv1, pose1), (g2, rv2, pose2) = glob
     (n1, nrv1, _), (n2, nrv2, _) = none
-    assert np.allclose(rv1, _blurred(nrv1, COV1, pose1), atol=1e-5)  # view 1 blurred by COV1
-    assert np.allclose(rv2, _blurred(nrv2, COV2, pose2), atol=1e-5)  # view 2 by COV2
+    # view 1 blurred by COV1, view 2 by COV2 (around their evidence only: equal to the whole
+    # grid's blur up to the heading blur's resampling, measured 7.5e-4 in log-odds)
+    assert np.allclose(rv1, _blurred(nrv1, COV1, pose1), atol=2e-3)
+    assert np.allclose(rv2, _blurred(nrv2, COV2, pose2), atol=2e-3)
     assert np.allclose(g1, rv1, atol=1e-6)
     # the old map is not blurred again: the new view's evidence is added to it
     assert np.allclose(g2, np.clip(g1 + rv2, -6.9068, 6.9068), atol=1e-5)
