@@ -5,9 +5,16 @@ touches a polygon when a polygon edge meets the rectangle (Liang-Barsky clipping
 rectangle lies wholly inside the polygon (one corner inside); it touches an annulus (a disc
 when ``r_in = 0``) when the rectangle's distances from the centre, which span
 ``[d_min, d_max]``, meet ``[r_in, r_out]``. Contact on a boundary counts as touching.
+
+A broad phase in plain floats runs first: the footprint lies within ``reach`` (its farthest
+corner) of the pose, so an obstacle whose bounding box is farther than that, or a circle
+whose ring the disc of radius ``reach`` cannot meet, is skipped without the exact test. The
+answer is the same; most steps of a drive through a room touch no candidate at all.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -63,15 +70,34 @@ class FootprintContact:
         self._starts = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64)
         self._owner = np.repeat(np.arange(len(sizes)), sizes)
         self._n_polygons = len(sizes)
+        self.reach_m = float(np.max(np.hypot(self._corners[:, 0], self._corners[:, 1])))
+        self._bboxes = [tuple(float(v) for v in p.bbox) for p in polys]
+        self._rings = [
+            (float(c.center[0]), float(c.center[1]), c.r_in, c.r_out) for c in world.circles
+        ]
 
     def __call__(self, pose: Pose2D) -> str | None:
         """The first obstacle the footprint at ``pose`` touches, described for the log
         (``circle 0 at (x, y) r=...``, ``polygon 2 with bbox [...]``), or None."""
-        return self._circle(pose) or self._polygon(pose)
+        x, y, reach = float(pose.x), float(pose.y), self.reach_m
+        circles = [
+            i
+            for i, (cx, cy, r_in, r_out) in enumerate(self._rings)
+            if r_in - reach <= math.hypot(x - cx, y - cy) <= r_out + reach
+        ]
+        polygons = [
+            j
+            for j, (x0, y0, x1, y1) in enumerate(self._bboxes)
+            if math.hypot(max(x0 - x, 0.0, x - x1), max(y0 - y, 0.0, y - y1)) <= reach
+        ]
+        if not circles and not polygons:
+            return None
+        return self._circle(pose, circles) or self._polygon(pose, polygons)
 
-    def _circle(self, pose: Pose2D) -> str | None:
+    def _circle(self, pose: Pose2D, candidates: list[int]) -> str | None:
         rect = self.rect
-        for i, c in enumerate(self.world.circles):
+        for i in candidates:
+            c = self.world.circles[i]
             centre = _to_vehicle(pose, np.array([c.center], dtype=np.float64))[0]
             near = np.clip(centre, [rect[0], rect[2]], [rect[1], rect[3]])
             d_min = float(np.hypot(*(centre - near)))
@@ -80,14 +106,17 @@ class FootprintContact:
                 return f"circle {i} at ({c.center[0]:.3f}, {c.center[1]:.3f}) r={c.r_out:.3f}"
         return None
 
-    def _polygon(self, pose: Pose2D) -> str | None:
-        if self._n_polygons == 0:
+    def _polygon(self, pose: Pose2D, candidates: list[int]) -> str | None:
+        if self._n_polygons == 0 or not candidates:
             return None
         e = self._edges
         local = np.hstack([_to_vehicle(pose, e[:, :2]), _to_vehicle(pose, e[:, 2:])])
         meets = _segments_meet_rect(local[:, :2], local[:, 2:], self.rect)
         hit = np.bincount(self._owner[meets], minlength=self._n_polygons) > 0
         hit |= _point_in_polygons(self._corners[0], local, self._starts)
+        keep = np.zeros(self._n_polygons, dtype=bool)
+        keep[candidates] = True
+        hit &= keep  # the others are provably clear (broad phase)
         if not hit.any():
             return None
         j = int(np.argmax(hit))
