@@ -143,6 +143,13 @@ def _colormap(values: np.ndarray) -> np.ndarray:
     return np.rint(np.stack(rgb, axis=-1)).astype(np.uint8)
 
 
+def _packed(rgb: np.ndarray) -> np.ndarray:
+    """Opaque uint8 RGB ``(n, 3)`` as rerun's packed ``0xRRGGBBAA`` uint32: rerun converts an
+    ``(n, 3)`` array in ~0.2 ms per call, a packed one in ~0.03 ms."""
+    c = np.asarray(rgb, np.uint32).reshape(-1, 3)
+    return (c[:, 0] << 24) | (c[:, 1] << 16) | (c[:, 2] << 8) | np.uint32(0xFF)
+
+
 def occupancy_percent(grid: OccupancyGrid) -> np.ndarray:
     """P(occ) as uint8 0..100, 255 where never observed, rows as stored (``[iy, ix]``)."""
     occ = np.rint(grid.probabilities() * 100.0).astype(np.uint8)
@@ -361,7 +368,7 @@ class Recorder:
             return
         outlines, owner2 = object_outlines(objects)
         frames, owner3 = object_wireframes(objects, height_m)
-        palette = _OBJECT_COLORS
+        palette = _packed(_OBJECT_COLORS)
         centres = np.array([o.centre_m for o in objects], np.float64).reshape(-1, 2)
         labels = [f"#{i} {o.size_m[0]:.2f} x {o.size_m[1]:.2f} m" for i, o in enumerate(objects)]
         columns = {
@@ -402,9 +409,9 @@ class Recorder:
         ok = np.asarray(valid, bool).reshape(-1)
         drawn = np.isfinite(ranges)
         ends = origins + ranges[:, None] * np.stack([np.cos(angles), np.sin(angles)], axis=-1)
-        colors = np.where(ok[:, None], [[255, 150, 0, 255]], [[150, 150, 150, 90]])
+        colors = np.where(ok, np.uint32(0xFF9600FF), np.uint32(0x9696965A))  # 0xRRGGBBAA
         strips = np.stack([origins, ends], axis=1)[drawn]
-        beams = rr.LineStrips2D(strips, colors=colors[drawn].astype(np.uint8))
+        beams = rr.LineStrips2D(strips, colors=colors[drawn])
         self._log(sensor_path(sensor, "beams"), beams)
         hits = rr.Points2D(ends[drawn & ok], colors=(255, 60, 0), radii=-2.0)
         self._log(sensor_path(sensor, "hits"), hits)
@@ -423,7 +430,7 @@ class Recorder:
         centers = np.asarray(cell_centers_world, np.float64).reshape(-1, 2)
         mass = np.asarray(masses, np.float64).reshape(-1)
         top = float(np.nanmax(mass)) if mass.size else 0.0
-        colors = _colormap(mass / top if top > 0 else mass)
+        colors = _packed(_colormap(mass / top if top > 0 else mass))
         points = rr.Points2D(centers, radii=0.45 * resolution_m, colors=colors, draw_order=5.0)
         self._log(sensor_path(sensor, "pdf"), points, rr.AnyValues(mass=mass))
 

@@ -16,7 +16,7 @@ import numpy as np
 
 from framework.beam_update import rasterize_beam
 from framework.grid import GridGeometry
-from framework.objects import MapObject, extrude_wireframe
+from framework.objects import MapObject
 
 
 @dataclass(frozen=True, slots=True)
@@ -164,23 +164,34 @@ def _ring_segments(ring: np.ndarray) -> np.ndarray:
 
 def object_wireframes(objects: list[MapObject], height_m: float) -> tuple[np.ndarray, np.ndarray]:
     """Every object's outline and holes extruded from z = 0 to ``height_m`` metres (fig.
-    3.43, the prisms of :func:`framework.objects.extrude_wireframe`) as line segments
-    ``(n, 2, 3)`` metres: per ring of ``k`` vertices its ``k`` bottom edges, ``k`` top edges
-    and ``k`` vertical edges, in that order. Also, for each segment, its object's index.
-    Segments, not strips: rerun takes an ``(n, 2, 3)`` array in one piece (~0.2 ms for a few
-    hundred) but converts a list of strips one by one (~35 us each)."""
+    3.43: the prisms of :func:`framework.objects.extrude_wireframe`, built here in bulk) as
+    line segments ``(n, 2, 3)`` metres: per ring of ``k`` vertices its ``k`` bottom edges,
+    ``k`` top edges and ``k`` vertical edges, in that order. Also, for each segment, its
+    object's index. Segments, not strips: rerun takes an ``(n, 2, 3)`` array in one piece
+    (~0.2 ms for a few hundred) but converts a list of strips one by one (~35 us each)."""
+    if not (height_m > 0 and math.isfinite(height_m)):
+        raise ValueError(f"height_m must be positive and finite, got {height_m}")
     segments: list[np.ndarray] = [np.zeros((0, 2, 3))]
     owner: list[np.ndarray] = [np.zeros(0, np.int64)]
     for i, obj in enumerate(objects):
         for ring in (obj.outline_m, *obj.holes_m):
-            frame = extrude_wireframe(ring, height_m)
-            if not frame:
+            pts = _open_ring(ring)
+            if not len(pts):
                 continue
-            bottom, top, verticals = frame[0][:-1], frame[1][:-1], np.stack(frame[2:])
-            ring_segments = [_ring_segments(bottom), _ring_segments(top), verticals]
-            segments.extend(ring_segments)
-            owner.append(np.full(3 * len(bottom), i, np.int64))
+            bottom = np.column_stack([pts, np.zeros(len(pts))])
+            top = np.column_stack([pts, np.full(len(pts), float(height_m))])
+            verticals = np.stack([bottom, top], axis=1)
+            segments.extend([_ring_segments(bottom), _ring_segments(top), verticals])
+            owner.append(np.full(3 * len(pts), i, np.int64))
     return np.concatenate(segments), np.concatenate(owner)
+
+
+def _open_ring(ring: np.ndarray) -> np.ndarray:
+    """A polygon's vertices ``(k, 2)`` without a closing vertex equal to the first."""
+    pts = np.asarray(ring, np.float64).reshape(-1, 2)
+    if len(pts) > 1 and np.array_equal(pts[0], pts[-1]):
+        pts = pts[:-1]
+    return pts
 
 
 def object_outlines(objects: list[MapObject]) -> tuple[np.ndarray, np.ndarray]:
@@ -190,9 +201,7 @@ def object_outlines(objects: list[MapObject]) -> tuple[np.ndarray, np.ndarray]:
     owner: list[np.ndarray] = [np.zeros(0, np.int64)]
     for i, obj in enumerate(objects):
         for ring in (obj.outline_m, *obj.holes_m):
-            pts = np.asarray(ring, np.float64).reshape(-1, 2)
-            if len(pts) > 1 and np.array_equal(pts[0], pts[-1]):
-                pts = pts[:-1]
+            pts = _open_ring(ring)
             if len(pts):
                 segments.append(_ring_segments(pts))
                 owner.append(np.full(len(pts), i, np.int64))

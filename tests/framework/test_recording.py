@@ -190,6 +190,9 @@ def test_beams_hits_and_window_masses(rrd: Path) -> None:
     assert _column(rrd, "world/sensors/ir/pdf", "mass")[0] == pytest.approx([0.25, 0.75])
     radii = _column(rrd, "world/sensors/ir/pdf", "Points2D:radii")[0]
     assert radii == pytest.approx([0.045])
+    # colours packed 0xRRGGBBAA: valid beams orange; the heaviest window cell viridis yellow
+    assert _column(rrd, "world/sensors/ir/beams", "LineStrips2D:colors")[0] == [0xFF9600FF] * 2
+    assert _column(rrd, "world/sensors/ir/pdf", "Points2D:colors")[0][1] == 0xFDE725FF
 
 
 def test_file_has_its_blueprint_and_recording_id(rrd: Path) -> None:

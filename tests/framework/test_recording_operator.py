@@ -17,7 +17,7 @@ from framework.decisions import EMPTY, OCCUPIED
 from framework.fusion.opinion_pool import local_map_name
 from framework.geometry import Pose2D
 from framework.grid import GridGeometry, OccupancyGrid
-from framework.objects import find_objects
+from framework.objects import extrude_wireframe, find_objects
 from framework.recording import (
     FLUSH_ROWS,
     OPERATOR_FROM_VEHICLE,
@@ -27,7 +27,7 @@ from framework.recording import (
     probability_grey,
 )
 from framework.recording_blueprint import blueprint
-from framework.recording_views import VehicleWindow, window_cells
+from framework.recording_views import VehicleWindow, object_wireframes, window_cells
 
 GEO = GridGeometry(resolution_m=0.1, width=30, height=40, origin_x_m=0.0, origin_y_m=0.0)
 POSE = Pose2D(1.02, 1.53, math.pi / 2)  # facing world +y
@@ -233,3 +233,21 @@ def test_blueprint_has_the_operator_views() -> None:
     world3d = views["world 3D (GridMap, objects)"].contents
     assert "- /world/maps/global/probability" in world3d
     assert not any("wireframes" in c for c in world3d)  # the wire frames are drawn in 3D
+
+
+def test_wireframe_segments_are_the_extruded_prisms() -> None:
+    objects = find_objects(_labels(), GEO)
+    segments, owner = object_wireframes(objects, 0.7)
+
+    def edges(strips: list[np.ndarray]) -> set[tuple]:
+        out = set()
+        for strip in strips:
+            for a, b in zip(strip[:-1], strip[1:], strict=True):
+                out.add(tuple(sorted((tuple(np.round(a, 9)), tuple(np.round(b, 9))))))
+        return out
+
+    for i, obj in enumerate(objects):
+        want = set()
+        for ring in (obj.outline_m, *obj.holes_m):
+            want |= edges(extrude_wireframe(ring, 0.7))
+        assert edges(list(segments[owner == i])) == want
