@@ -6,9 +6,10 @@ rectangle lies wholly inside the polygon (one corner inside); it touches an annu
 when ``r_in = 0``) when the rectangle's distances from the centre, which span
 ``[d_min, d_max]``, meet ``[r_in, r_out]``. Contact on a boundary counts as touching.
 
-A broad phase in plain floats runs first: the footprint lies within ``reach`` (its farthest
-corner) of the pose, so an obstacle whose bounding box is farther than that, or a circle
-whose ring the disc of radius ``reach`` cannot meet, is skipped without the exact test. The
+A broad phase in plain floats runs first: a polygon whose bounding box misses the
+footprint's (world-axis) bounding box, or a circle whose disc misses that box or whose hole
+holds the whole footprint (every corner within ``reach`` of the pose), is skipped without the
+exact test. The
 answer is the same; most steps of a drive through a room touch no candidate at all.
 """
 
@@ -71,6 +72,7 @@ class FootprintContact:
         self._owner = np.repeat(np.arange(len(sizes)), sizes)
         self._n_polygons = len(sizes)
         self.reach_m = float(np.max(np.hypot(self._corners[:, 0], self._corners[:, 1])))
+        self._corner_list = [(float(u), float(v)) for u, v in self._corners]
         self._bboxes = [tuple(float(v) for v in p.bbox) for p in polys]
         self._rings = [
             (float(c.center[0]), float(c.center[1]), c.r_in, c.r_out) for c in world.circles
@@ -80,15 +82,20 @@ class FootprintContact:
         """The first obstacle the footprint at ``pose`` touches, described for the log
         (``circle 0 at (x, y) r=...``, ``polygon 2 with bbox [...]``), or None."""
         x, y, reach = float(pose.x), float(pose.y), self.reach_m
+        c, s = math.cos(pose.theta), math.sin(pose.theta)
+        xs = [x + c * u - s * v for u, v in self._corner_list]
+        ys = [y + s * u + c * v for u, v in self._corner_list]
+        bx0, bx1, by0, by1 = min(xs), max(xs), min(ys), max(ys)  # the footprint's bbox
         circles = [
             i
             for i, (cx, cy, r_in, r_out) in enumerate(self._rings)
-            if r_in - reach <= math.hypot(x - cx, y - cy) <= r_out + reach
+            if r_in - reach <= math.hypot(x - cx, y - cy)
+            and math.hypot(max(bx0 - cx, 0.0, cx - bx1), max(by0 - cy, 0.0, cy - by1)) <= r_out
         ]
         polygons = [
             j
             for j, (x0, y0, x1, y1) in enumerate(self._bboxes)
-            if math.hypot(max(x0 - x, 0.0, x - x1), max(y0 - y, 0.0, y - y1)) <= reach
+            if x0 <= bx1 and bx0 <= x1 and y0 <= by1 and by0 <= y1
         ]
         if not circles and not polygons:
             return None

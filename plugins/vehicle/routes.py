@@ -143,6 +143,11 @@ class Polyline:
             raise ValueError("waypoints repeat a point (zero-length segment)")
         self.cum = np.concatenate([[0.0], np.cumsum(self.lengths)])
         self.total_m = float(self.cum[-1])
+        # plain-float copies for the per-tick projection (numpy on 2-vectors costs more)
+        self._segs = [
+            (float(a[0]), float(a[1]), float(d[0]), float(d[1]), float(n))
+            for a, d, n in zip(self.points[:-1], self.delta, self.lengths, strict=True)
+        ]
 
     def _segment(self, g: int) -> tuple[int, float]:
         """Segment ``g`` counted along the unrolled path: its index and start arc length."""
@@ -169,13 +174,15 @@ class Polyline:
     def project(self, xy: np.ndarray, s_from: float, s_to: float) -> float:
         """Arc length of the point nearest ``xy`` on the segments covering [s_from, s_to]."""
         best_d, best_s = math.inf, s_from
+        x, y = float(xy[0]), float(xy[1])
         for g in range(self._index(s_from), self._index(s_to) + 1):
             i, s0 = self._segment(g)
-            u = float(np.dot(xy - self.points[i], self.delta[i])) / self.lengths[i] ** 2
+            ax, ay, dx, dy, n = self._segs[i]
+            u = ((x - ax) * dx + (y - ay) * dy) / (n * n)
             u = min(max(u, 0.0), 1.0)
-            d = float(np.hypot(*(self.points[i] + u * self.delta[i] - xy)))
+            d = math.hypot(ax + u * dx - x, ay + u * dy - y)
             if d < best_d:
-                best_d, best_s = d, s0 + u * self.lengths[i]
+                best_d, best_s = d, s0 + u * n
         return best_s
 
 
