@@ -1,20 +1,33 @@
-"""Benchmark of the ``odometry`` logical sensor's consume path (plugins.encoders.odometry).
+"""Benchmark of the encoder feed path (issue 4): wheel-encoder and steering-pot observations
+through the blackboard into the ``odometry`` sensor, its poses into the pose track, which is
+interpolated at a range view's stamp, with the calls and in the order of
+:mod:`framework.runner`.
 
-Workload: ``N_OBS`` wheel-encoder samples at 50 Hz (EncoderCounts, 512 counts/rev, a speed
-of 1 to 2 m/s so the 16-bit counter wraps several times) and as many steering readings
-(SteeringReading through the thesis calibration, steering swept sinusoidally over +-25 deg),
-built outside the timed region. Variants:
+Workload: ``N_TICKS`` ticks at 50 Hz, each a :class:`SteeringReading` (thesis calibration,
+steering swept sinusoidally over +-25 deg) and an :class:`EncoderCounts` sample (512
+counts/rev, 1 to 2 m/s, so the 16-bit counter wraps several times) with the same stamp:
+two encoder observations per tick, built outside the timed region. Per tick, as the runner
+does (``Runner.run``, ``_post_all``, ``_deliver``, ``_accept_pose``, ``_fuse``):
 
-- ``consume``: the odometry's ``consume`` alone (steering, then wheel, per tick);
-- ``blackboard+consume+pose_track``: per 20 ms tick, post both readings to a
-  :class:`framework.blackboard.Blackboard`, ``release`` them, ``consume`` them, post the pose
-  the odometry returns, release it, add it to a :class:`framework.pose_track.PoseTrack` and
-  interpolate the track at the stamp half a tick earlier (a range view's stamp);
-- ``blackboard only`` / ``pose_track only``: the same framework calls without the odometry,
-  on the same data, so the rows show where the time goes.
+1. ``board.post`` the wheel sample, then the steering reading (the runner's schedule order);
+2. ``board.release(now)`` and hand each observation to ``odometry.consume``; the pose it
+   posts goes straight to ``PoseTrack.add`` (the runner keeps poses off the blackboard);
+3. ``board.release(now)`` again (``_deliver`` releases what consumers posted; here nothing);
+4. one range view half a tick earlier: ``track.at`` and ``track.covariance_at`` at its stamp.
+   The room pipeline has one view per 15 encoder ticks; one per tick is the conservative case.
 
-Rates are encoder observations per second of wall time (median of the repetitions). The bar
-is 100,000 encoder observations per second for the full path.
+The blackboard has the runner's topics (``range``, ``pose``, ``raw`` and the two encoder
+topics). Variants:
+
+- ``feed path``: the above, current code; the bar's row, with ``ratio`` = its rate over the
+  baseline's, timed in alternating repetitions in the same process;
+- ``feed path, baseline 02609a1``: the same with the code before issue 4's speed work
+  (:mod:`_baseline_odometry_path`); both must end with identical poses and covariances;
+- ``consume only`` / ``blackboard only`` / ``pose_track only``: the pieces on the same data.
+
+Figures: ``observations_per_s`` counts encoder observations (two per tick; the bar is
+100,000 of them per second of wall time), ``ticks_per_s`` counts ticks; medians of the
+repetitions.
 
 Run alone: ``.venv/bin/python benchmarks/bench_odometry.py``.
 """
@@ -24,18 +37,25 @@ from __future__ import annotations
 import math
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
 if __package__ in (None, ""):
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from framework.blackboard import Blackboard  # noqa: E402
+from _baseline_odometry_path import (  # noqa: E402
+    BaselineBlackboard,
+    BaselineOdometrySensor,
+    BaselinePoseTrack,
+)
+
+from framework.blackboard import Blackboard, DropCounter  # noqa: E402
 from framework.geometry import Pose2D  # noqa: E402
-from framework.observations import PoseObservation  # noqa: E402
 from framework.pose_track import PoseTrack  # noqa: E402
-from framework.sensors import TOPIC_POSE, SensorContext  # noqa: E402
+from framework.sensors import TOPIC_POSE, TOPIC_RANGE, TOPIC_RAW, SensorContext  # noqa: E402
 from plugins.encoders.observations import (  # noqa: E402
     TOPIC_STEERING,
     TOPIC_WHEEL,
@@ -46,15 +66,19 @@ from plugins.encoders.odometry import OdometryConfig, OdometrySensor  # noqa: E4
 from plugins.encoders.steering import PotentiometerCalibration  # noqa: E402
 from plugins.encoders.wheel import COUNTER_MODULUS, metres_per_count  # noqa: E402
 
-N_OBS = 200_000
+N_TICKS = 200_000
+OBS_PER_TICK = 2
 PERIOD_NS = 20_000_000
 REPETITIONS = 3
 SEED = 1994
 WORKLOAD = "encoders/odometry"
 BAR_OBS_PER_S = 100_000
+TOPICS = (TOPIC_RANGE, TOPIC_POSE, TOPIC_RAW, TOPIC_WHEEL, TOPIC_STEERING)
+
+Stream = list[tuple[SteeringReading, EncoderCounts]]
 
 
-def make_stream(n: int = N_OBS, seed: int = SEED) -> list[tuple[SteeringReading, EncoderCounts]]:
+def make_stream(n: int = N_TICKS, seed: int = SEED) -> Stream:
     """``n`` ticks of (steering reading, wheel counter) with the same stamp."""
     rng = np.random.default_rng(seed)
     t = np.arange(n) * (PERIOD_NS * 1e-9)
@@ -75,7 +99,7 @@ def make_stream(n: int = N_OBS, seed: int = SEED) -> list[tuple[SteeringReading,
     return out
 
 
-def _odometry() -> OdometrySensor:
+def _odometry(cls: type[OdometrySensor] = OdometrySensor) -> OdometrySensor:
     context = SensorContext(
         world=None,
         true_pose=lambda stamp: Pose2D(0.0, 0.0, 0.0),
@@ -83,12 +107,45 @@ def _odometry() -> OdometrySensor:
         grid_resolution_m=0.1,
         config_dir=Path("."),
     )
-    return OdometrySensor(
-        OdometryConfig.model_validate({"name": "odo", "kind": "odometry"}), context
-    )
+    return cls(OdometryConfig.model_validate({"name": "odo", "kind": "odometry"}), context)
 
 
-def _consume(stream: list[tuple[SteeringReading, EncoderCounts]]) -> int:
+def _board(cls: type = Blackboard) -> Blackboard:
+    board = cls(max_buffer=10_000)
+    for topic in TOPICS:
+        board.add_topic(topic)
+    return board
+
+
+def _feed(stream: Stream, board: Blackboard, odo: OdometrySensor, track: PoseTrack) -> PoseTrack:
+    """The runner's calls for each tick (module docstring), on the given components."""
+    post, release, consume = board.post, board.release, odo.consume
+    add, at, covariance_at = track.add, track.at, track.covariance_at
+    half = PERIOD_NS // 2
+    for steering, wheel in stream:
+        now = wheel.stamp_ns
+        post(TOPIC_WHEEL, wheel)
+        post(TOPIC_STEERING, steering)
+        for topic, obs in release(now):
+            for _, pose in consume(topic, obs):
+                add(pose.stamp_ns, pose.pose, pose.covariance)  # type: ignore[attr-defined]
+        release(now)
+        if now:
+            at(now - half)
+            covariance_at(now - half)
+    return track
+
+
+def _feed_current(stream: Stream) -> PoseTrack:
+    return _feed(stream, _board(), _odometry(), PoseTrack(drops=DropCounter()))
+
+
+def _feed_baseline(stream: Stream) -> PoseTrack:
+    board = _board(BaselineBlackboard)
+    return _feed(stream, board, _odometry(BaselineOdometrySensor), BaselinePoseTrack())
+
+
+def _consume(stream: Stream) -> int:
     consume = _odometry().consume
     posted = 0
     for steering, wheel in stream:
@@ -97,96 +154,98 @@ def _consume(stream: list[tuple[SteeringReading, EncoderCounts]]) -> int:
     return posted
 
 
-def _board() -> Blackboard:
-    board = Blackboard(max_buffer=1_000)
-    for topic in (TOPIC_WHEEL, TOPIC_STEERING, TOPIC_POSE):
-        board.add_topic(topic)
-    return board
-
-
-def _full(stream: list[tuple[SteeringReading, EncoderCounts]]) -> int:
-    board, track, odo = _board(), PoseTrack(), _odometry()
-    post, release, consume, add, at = board.post, board.release, odo.consume, track.add, track.at
-    half = PERIOD_NS // 2
-    for steering, wheel in stream:
-        stamp = wheel.stamp_ns
-        post(TOPIC_STEERING, steering)
-        post(TOPIC_WHEEL, wheel)
-        for topic, obs in release(stamp):
-            for t2, o2 in consume(topic, obs):
-                post(t2, o2)
-        for _, pose in release(stamp):
-            add(pose.stamp_ns, pose.pose, pose.covariance)  # type: ignore[attr-defined]
-        if stamp:
-            at(stamp - half)
-    return len(track)
-
-
-def _board_only(stream: list[tuple[SteeringReading, EncoderCounts]]) -> int:
+def _board_only(stream: Stream) -> int:
     board = _board()
     post, release = board.post, board.release
-    cov = np.eye(3)
     for steering, wheel in stream:
-        stamp = wheel.stamp_ns
-        post(TOPIC_STEERING, steering)
+        now = wheel.stamp_ns
         post(TOPIC_WHEEL, wheel)
-        release(stamp)
-        post(TOPIC_POSE, PoseObservation(stamp, "odo", Pose2D(0.0, 0.0, 0.0), cov))
-        release(stamp)
+        post(TOPIC_STEERING, steering)
+        release(now)
+        release(now)
     return board.released
 
 
-def _track_only(stream: list[tuple[SteeringReading, EncoderCounts]]) -> int:
-    track = PoseTrack()
-    add, at = track.add, track.at
+def _track_only(stream: Stream) -> int:
+    track = PoseTrack(drops=DropCounter())
+    add, at, covariance_at = track.add, track.at, track.covariance_at
     cov = np.eye(3)
     half = PERIOD_NS // 2
     for k, (_, wheel) in enumerate(stream):
-        stamp = wheel.stamp_ns
-        add(stamp, Pose2D(0.001 * k, 0.0, 0.0), cov)
-        if stamp:
-            at(stamp - half)
+        now = wheel.stamp_ns
+        add(now, Pose2D(0.001 * k, 0.0, 0.0), cov)
+        if now:
+            at(now - half)
+            covariance_at(now - half)
     return len(track)
 
 
-def _time(fn, stream) -> float:  # type: ignore[no-untyped-def]
-    times = []
+def _same_track(a: PoseTrack, b: PoseTrack) -> bool:
+    """Same samples, poses and covariances (bit for bit) in both tracks."""
+    return (
+        a._t == b._t
+        and a._p == b._p
+        and all(np.array_equal(x, y) for x, y in zip(a._cov, b._cov, strict=True))
+    )
+
+
+def _medians(fns: list[Callable[[Stream], object]], stream: Stream) -> list[float]:
+    """Median wall seconds of each function, the repetitions of all of them interleaved."""
+    times: list[list[float]] = [[] for _ in fns]
     for _ in range(REPETITIONS):
-        t0 = time.perf_counter()
-        fn(stream)
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times))
+        for fn, ts in zip(fns, times, strict=True):
+            t0 = time.perf_counter()
+            fn(stream)
+            ts.append(time.perf_counter() - t0)
+    return [float(np.median(ts)) for ts in times]
+
+
+def _row(variant: str, seconds: float, ticks: int, **extra: object) -> dict:
+    row = {
+        "workload": WORKLOAD,
+        "variant": variant,
+        "observations_per_s": ticks * OBS_PER_TICK / seconds,
+        "ticks_per_s": ticks / seconds,
+        "us_per_tick": seconds / ticks * 1e6,
+        "observations": ticks * OBS_PER_TICK,
+        "ticks": ticks,
+        "seconds_median": seconds,
+        "repetitions": REPETITIONS,
+        **extra,
+    }
+    print(
+        f"{WORKLOAD:<18} {variant:<30} {row['observations_per_s']:>9,.0f} encoder obs/s "
+        f"{row['ticks_per_s']:>9,.0f} ticks/s ({row['us_per_tick']:.2f} us per tick)"
+        + (f"  ratio {extra['ratio']:.2f}" if "ratio" in extra else "")
+    )
+    return row
 
 
 def run() -> list[dict]:
     """Time each variant; returns the result rows of ``results.json``."""
     stream = make_stream()
-    if _consume(stream[:1000]) != 1000:  # warm-up (numba) and a check: one pose per sample
+    warm = stream[:1000]  # numba compile or cache load, outside the timed region
+    if _consume(warm) != len(warm):
         raise AssertionError("the odometry did not post one pose per wheel sample")
-    variants = [
-        ("consume", _consume),
-        ("blackboard+consume+pose_track", _full),
-        ("blackboard only", _board_only),
-        ("pose_track only", _track_only),
+    if not _same_track(_feed_current(warm), _feed_baseline(warm)):
+        raise AssertionError("the current and the baseline feed paths disagree")
+    new_s, old_s = _medians([_feed_current, _feed_baseline], stream)
+    n = len(stream)
+    rows = [
+        _row(
+            "feed path",
+            new_s,
+            n,
+            ratio=old_s / new_s,
+            bar_observations_per_s=BAR_OBS_PER_S,
+            meets_bar=n * OBS_PER_TICK / new_s >= BAR_OBS_PER_S,
+        ),
+        _row("feed path, baseline 02609a1", old_s, n),
     ]
-    rows = []
-    for variant, fn in variants:
-        seconds = _time(fn, stream)
-        row = {
-            "workload": WORKLOAD,
-            "variant": variant,
-            "observations_per_s": len(stream) / seconds,
-            "us_per_observation": seconds / len(stream) * 1e6,
-            "observations": len(stream),
-            "seconds_median": seconds,
-            "repetitions": REPETITIONS,
-            "bar_observations_per_s": BAR_OBS_PER_S,
-        }
-        rows.append(row)
-        print(
-            f"{WORKLOAD:<20} {variant:<30} {row['observations_per_s']:>10,.0f} encoder obs/s "
-            f"({row['us_per_observation']:.2f} us each)"
-        )
+    pieces = [("consume only", _consume), ("blackboard only", _board_only)]
+    pieces.append(("pose_track only", _track_only))
+    for (variant, _), seconds in zip(pieces, _medians([f for _, f in pieces], stream), strict=True):
+        rows.append(_row(variant, seconds, n))
     return rows
 
 

@@ -2,8 +2,10 @@
 
 Logical sensors ``post`` time-stamped observations (stamps in integer nanoseconds) to named
 topics; consumers take them back through ``release(watermark_ns)`` in global stamp order.
-It is a reorder buffer in the style of Stone Soup's time-buffered feeders: each topic holds a
-heap ordered by ``(stamp_ns, seq)``, where ``seq`` is a blackboard-wide post counter.
+It is a reorder buffer in the style of Stone Soup's time-buffered feeders: one heap ordered
+by ``(stamp_ns, topic, seq)``, where ``seq`` is a blackboard-wide post counter, holds what
+every topic has pending, so ``release`` pops in delivery order; the bounds and the duplicate
+memory are kept per topic.
 
 Policy (the project's explicit policy; every rejection is counted in a :class:`DropCounter`
 under ``(obs.source, reason)``, nothing is dropped silently, and ``post`` returns ``False``):
@@ -34,13 +36,15 @@ from __future__ import annotations
 
 import heapq
 import operator
-from collections import Counter, deque
-from dataclasses import dataclass, field
+from collections import Counter
 from enum import StrEnum
 
 from framework.observations import Observation
 
 DEFAULT_DEDUP_WINDOW = 4096
+_PURGE_MIN = 1024  # a topic's remembered keys are purged at most once per this many posts
+_BEFORE_ALL = -(1 << 127)  # below every stamp: the late threshold before the first release
+_push, _pop = heapq.heappush, heapq.heappop
 
 
 class DropReason(StrEnum):
@@ -104,27 +108,30 @@ class DropCounter:
         return f"DropCounter(total={self.total}, by_reason={self.by_reason()})"
 
 
-@dataclass(slots=True)
 class _Topic:
-    """One topic's reorder heap and the bookkeeping its policy needs."""
+    """One topic's bookkeeping: how many observations it accepted and released, the newest
+    stamp it accepted, and the keys its duplicate policy remembers.
 
-    watermark_ns: int | None
-    dedup_window: int
-    heap: list[tuple[int, int, Observation]] = field(default_factory=list)
-    pending_keys: set[tuple[str, int]] = field(default_factory=set)
-    released_keys: set[tuple[str, int]] = field(default_factory=set)
-    released_order: deque[tuple[str, int]] = field(default_factory=deque)
-    newest_ns: int | None = None
+    ``keys`` maps ``(source, stamp_ns)`` to ``-1`` while the observation is pending, then to
+    its release ordinal on this topic (0, 1, ...): a released key is a duplicate while its
+    ordinal is within the topic's last ``dedup_window`` releases. Keys that fell out of the
+    window are purged in bulk, amortised O(1) per observation, not one by one per release.
+    """
 
-    def is_duplicate(self, key: tuple[str, int]) -> bool:
-        return key in self.pending_keys or key in self.released_keys
+    __slots__ = ("accepted", "released", "keys", "newest_ns", "purge_at")
 
-    def remember_released(self, key: tuple[str, int]) -> None:
-        self.pending_keys.discard(key)
-        self.released_keys.add(key)
-        self.released_order.append(key)
-        if len(self.released_order) > self.dedup_window:
-            self.released_keys.discard(self.released_order.popleft())
+    def __init__(self) -> None:
+        self.accepted = 0
+        self.released = 0
+        self.keys: dict[tuple[str, int], int] = {}
+        self.newest_ns = _BEFORE_ALL
+        self.purge_at = _PURGE_MIN
+
+    def purge(self, dedup_window: int) -> None:
+        """Forget the released keys older than the last ``dedup_window`` releases."""
+        cutoff = self.released - dedup_window
+        self.keys = {k: v for k, v in self.keys.items() if v < 0 or v >= cutoff}
+        self.purge_at = len(self.keys) + max(dedup_window, _PURGE_MIN)
 
 
 class Blackboard:
@@ -134,6 +141,11 @@ class Blackboard:
     ``now_ns - latency_ns``). ``max_buffer``: observations a topic may hold pending.
     ``drops``: the run's shared :class:`DropCounter` (a new one if omitted).
     ``dedup_window``: released keys remembered per topic for duplicate detection.
+
+    Storage: one heap of ``(stamp_ns, topic, seq, ...)`` entries across all topics, so that
+    ``release`` pops in delivery order and never sorts; every topic's late threshold is the
+    blackboard's watermark (a topic registered later starts there, and every release moves
+    all topics alike), so it is kept once.
     """
 
     def __init__(
@@ -158,8 +170,10 @@ class Blackboard:
         self.reordered = 0
         self.released = 0
         self._topics: dict[str, _Topic] = {}
+        self._heap: list[tuple[int, str, int, _Topic, tuple[str, int], Observation]] = []
         self._seq = 0
         self._watermark_ns: int | None = None
+        self._floor = _BEFORE_ALL  # the watermark as a late threshold (an int even before)
 
     @property
     def topics(self) -> tuple[str, ...]:
@@ -174,62 +188,67 @@ class Blackboard:
     def add_topic(self, topic: str) -> None:
         """Register ``topic``; registering an existing topic is a no-op."""
         if topic not in self._topics:
-            self._topics[topic] = _Topic(self._watermark_ns, self.dedup_window)
+            self._topics[topic] = _Topic()
 
     def post(self, topic: str, obs: Observation) -> bool:
         """Buffer ``obs`` on ``topic``; ``False`` when it is dropped (and counted)."""
-        stamp = operator.index(obs.stamp_ns)
+        stamp = obs.stamp_ns
+        if stamp.__class__ is not int:
+            stamp = operator.index(stamp)  # TypeError for a float stamp; numpy ints to int
         source = obs.source
         counts = self.counts
         counts[source] = counts.get(source, 0) + 1
         t = self._topics.get(topic)
-        key = (source, stamp)
         if t is None:
-            reason: DropReason | None = DropReason.UNKNOWN_TOPIC
-        elif key in t.pending_keys or key in t.released_keys:
-            reason = DropReason.DUPLICATE
-        elif t.watermark_ns is not None and stamp < t.watermark_ns:
-            reason = DropReason.LATE
-        elif len(t.heap) >= self.max_buffer:
-            reason = DropReason.OVERFLOW
+            reason = DropReason.UNKNOWN_TOPIC
         else:
-            reason = None
-        if reason is not None:
-            self.drops.add(source, reason)
-            return False
-        assert t is not None
-        if t.newest_ns is not None and stamp < t.newest_ns:
-            self.reordered += 1
-        else:
-            t.newest_ns = stamp
-        heapq.heappush(t.heap, (stamp, self._seq, obs))
-        t.pending_keys.add(key)
-        self._seq += 1
-        return True
+            key = (source, stamp)
+            keys = t.keys
+            seen = keys.get(key)
+            if seen is not None and (seen < 0 or seen >= t.released - self.dedup_window):
+                reason = DropReason.DUPLICATE
+            elif stamp < self._floor:
+                reason = DropReason.LATE
+            elif t.accepted - t.released >= self.max_buffer:
+                reason = DropReason.OVERFLOW
+            else:
+                if stamp < t.newest_ns:
+                    self.reordered += 1
+                else:
+                    t.newest_ns = stamp
+                seq = self._seq
+                self._seq = seq + 1
+                _push(self._heap, (stamp, topic, seq, t, key, obs))
+                keys[key] = -1
+                t.accepted += 1
+                if len(keys) > t.purge_at:
+                    t.purge(self.dedup_window)
+                return True
+        self.drops.add(source, reason)
+        return False
 
     def release(self, watermark_ns: int) -> list[tuple[str, Observation]]:
         """Everything with ``stamp_ns <= watermark_ns``, as ``(topic, obs)`` in stamp order.
 
         Ties are ordered by topic name, then post order. The watermark never moves back.
         """
-        w = operator.index(watermark_ns)
-        if self._watermark_ns is not None and w < self._watermark_ns:
-            w = self._watermark_ns
-        self._watermark_ns = w
-        out: list[tuple[int, str, int, Observation]] = []
-        pop = heapq.heappop
-        for name, t in self._topics.items():
-            if t.watermark_ns is None or w > t.watermark_ns:
-                t.watermark_ns = w
-            heap = t.heap
-            while heap and heap[0][0] <= w:
-                stamp, seq, obs = pop(heap)
-                t.remember_released((obs.source, stamp))
-                out.append((stamp, name, seq, obs))
-        if len(out) > 1:
-            out.sort()  # (stamp, topic, seq): seq is unique, so obs is never compared
+        w = watermark_ns if watermark_ns.__class__ is int else operator.index(watermark_ns)
+        if w < self._floor:
+            w = self._floor
+        self._watermark_ns = self._floor = w
+        heap = self._heap
+        if not heap or heap[0][0] > w:
+            return []
+        out: list[tuple[str, Observation]] = []
+        append = out.append
+        while heap and heap[0][0] <= w:
+            _, name, _, t, key, obs = _pop(heap)  # (stamp, topic, seq) is unique: no obs compare
+            n = t.released
+            t.keys[key] = n
+            t.released = n + 1
+            append((name, obs))
         self.released += len(out)
-        return [(name, obs) for _, name, _, obs in out]
+        return out
 
     def release_until(self, now_ns: int) -> list[tuple[str, Observation]]:
         """``release(now_ns - latency_ns)``: data old enough that no straggler precedes it."""
@@ -237,14 +256,13 @@ class Blackboard:
 
     def flush(self) -> list[tuple[str, Observation]]:
         """Release everything still pending (end of run), in the same order as ``release``."""
-        heaps = [t.heap for t in self._topics.values() if t.heap]
-        newest = max((e[0] for h in heaps for e in h), default=None)
-        if newest is None:
+        if not self._heap:
             return []
-        return self.release(newest)
+        return self.release(max(e[0] for e in self._heap))
 
     def pending(self, topic: str | None = None) -> int:
         """Observations buffered and not yet released (on ``topic``, or on all topics)."""
         if topic is not None:
-            return len(self._topics[topic].heap)
-        return sum(len(t.heap) for t in self._topics.values())
+            t = self._topics[topic]
+            return t.accepted - t.released
+        return len(self._heap)

@@ -44,6 +44,44 @@ class PoseObservation(Observation):
     covariance: np.ndarray | None = None
 
 
+# Hot-path constructors. A frozen dataclass's __init__ sets each field through
+# object.__setattr__ (it must bypass its own __setattr__); setting the slots through their
+# member descriptors makes the same object in half the time. Valid because neither class
+# has a __post_init__ or a validating __init__ (tests/framework/test_observations.py checks).
+_new = object.__new__
+_set_stamp, _set_source = (vars(Observation)[f].__set__ for f in ("stamp_ns", "source"))
+_set_pose, _set_cov = (vars(PoseObservation)[f].__set__ for f in ("pose", "covariance"))
+_set_x, _set_y, _set_theta = (vars(Pose2D)[f].__set__ for f in ("x", "y", "theta"))
+
+
+def make_pose(x: float, y: float, theta: float) -> Pose2D:
+    """``Pose2D(x, y, theta)`` (metres, metres, radians), built for the per-observation hot
+    paths (odometry, pose-track interpolation): equal to it, in half the time."""
+    p = _new(Pose2D)
+    _set_x(p, x)
+    _set_y(p, y)
+    _set_theta(p, theta)
+    return p
+
+
+def make_pose_observation(
+    stamp_ns: int, source: str, x: float, y: float, theta: float, covariance: np.ndarray | None
+) -> PoseObservation:
+    """``PoseObservation(stamp_ns, source, Pose2D(x, y, theta), covariance)`` (stamp in
+    integer ns, pose in metres and radians, 3x3 covariance or None), built like
+    :func:`make_pose`: equal to it, in half the time."""
+    p = _new(Pose2D)
+    _set_x(p, x)
+    _set_y(p, y)
+    _set_theta(p, theta)
+    o = _new(PoseObservation)
+    _set_stamp(o, stamp_ns)
+    _set_source(o, source)
+    _set_pose(o, p)
+    _set_cov(o, covariance)
+    return o
+
+
 @dataclass(frozen=True, slots=True)
 class RangeObservation(Observation):
     """A sensor view: ``n`` range readings taken together at one stamp.

@@ -22,14 +22,21 @@ searches (``bisect``), O(log n); ``at_many`` is vectorised over arrays built fro
 
 from __future__ import annotations
 
-import bisect
 import math
 import operator
+from bisect import bisect_left
+from math import isfinite
 
 import numpy as np
 
 from framework.blackboard import DropCounter
-from framework.geometry import Pose2D, interpolate_pose
+from framework.geometry import Pose2D
+from framework.kernels._pose_track import finite_3x3, lerp_3x3
+from framework.observations import make_pose
+
+_F64 = np.dtype(np.float64)
+_PI = math.pi
+_TAU = 2.0 * math.pi  # wrap_angle's 2 pi, the same float
 
 
 class PoseUnavailable(LookupError):
@@ -81,33 +88,37 @@ class PoseTrack:
         self._cov: list[np.ndarray | None] = []
         self._lo = 0
         self._last: int | None = None
+        self._memo: tuple[int, tuple[int, int, float]] | None = None
 
     # -- adding ---------------------------------------------------------------------------
 
     def add(self, stamp_ns: int, pose: Pose2D, covariance: np.ndarray | None = None) -> bool:
         """Append a sample; ``False`` (counted) when ``stamp_ns`` is not after the last one."""
-        stamp = operator.index(stamp_ns)
-        x, y, th = float(pose.x), float(pose.y), float(pose.theta)
-        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(th)):
+        stamp = stamp_ns if stamp_ns.__class__ is int else operator.index(stamp_ns)
+        x, y, th = pose.x, pose.y, pose.theta
+        if not (isfinite(x) and isfinite(y) and isfinite(th)):
             raise ValueError(f"pose at stamp {stamp} ns is not finite: {pose}")
-        cov = None
-        if covariance is not None:
-            cov = np.asarray(covariance, dtype=np.float64)
-            if cov.shape != (3, 3) or not np.isfinite(cov).all():
+        cov = covariance
+        if cov is not None:
+            if cov.__class__ is not np.ndarray or cov.dtype != _F64:
+                cov = np.asarray(cov, dtype=np.float64)
+            if cov.shape != (3, 3) or not finite_3x3(cov):
                 raise ValueError(f"covariance must be a finite 3x3 array, got shape {cov.shape}")
-        if self._last is not None and stamp <= self._last:
-            reason = "duplicate" if stamp == self._last else "out_of_order"
+        last = self._last
+        if last is not None and stamp <= last:
+            reason = "duplicate" if stamp == last else "out_of_order"
             self.rejected[reason] += 1
             if self.drops is not None:
                 self.drops.add(self.source, reason)
             return False
-        if len(self) == self.max_samples:
+        self._memo = None
+        if len(self._t) - self._lo == self.max_samples:
             self._lo += 1
             self.evicted += 1
             if self._lo > self.max_samples:
                 self._compact()
         self._t.append(stamp)
-        self._p.append(pose if type(pose) is Pose2D else Pose2D(x, y, th))
+        self._p.append(pose if pose.__class__ is Pose2D else Pose2D(float(x), float(y), float(th)))
         self._cov.append(cov)
         self._last = stamp
         return True
@@ -144,37 +155,67 @@ class PoseTrack:
 
     # -- lookups --------------------------------------------------------------------------
 
-    def _locate(self, stamp: int) -> tuple[int, int, float]:
-        """Absolute indices ``(a, b)`` and weight ``w`` of ``stamp``; ``a == b``: exact or held."""
-        if not self.covers(stamp):
-            raise PoseUnavailable(stamp, self.interval, self.max_extrapolation_ns)
-        t, lo, hi = self._t, self._lo, len(self._t)
-        k = bisect.bisect_left(t, stamp, lo, hi)
+    def _locate(self, stamp_ns: int) -> tuple[int, int, float]:
+        """Absolute indices ``(a, b)`` and weight ``w`` of ``stamp``; ``a == b``: exact or held.
+
+        The last answer is remembered until the next ``add``: the runner asks for the pose
+        and then the covariance at the same stamp."""
+        stamp = stamp_ns if stamp_ns.__class__ is int else operator.index(stamp_ns)
+        memo = self._memo
+        if memo is not None and memo[0] == stamp:
+            return memo[1]
+        t, lo = self._t, self._lo
+        hi, h = len(t), self.max_extrapolation_ns
+        if hi == lo or not t[lo] - h <= stamp <= t[-1] + h:
+            raise PoseUnavailable(stamp, self.interval, h)
+        if hi - lo > 1:
+            ta, tb = t[-2], t[-1]
+            if ta < stamp < tb:  # between the two newest poses: the common case, no search
+                loc = (hi - 2, hi - 1, (stamp - ta) / (tb - ta))
+                self._memo = (stamp, loc)
+                return loc
+        k = bisect_left(t, stamp, lo, hi)
         if k < hi and t[k] == stamp:
-            return k, k, 0.0
-        if k == lo:
-            return lo, lo, 0.0
-        if k == hi:
-            return hi - 1, hi - 1, 0.0
-        ta, tb = t[k - 1], t[k]
-        return k - 1, k, (stamp - ta) / (tb - ta)
+            loc = (k, k, 0.0)
+        elif k == lo:
+            loc = (lo, lo, 0.0)
+        elif k == hi:
+            loc = (hi - 1, hi - 1, 0.0)
+        else:
+            ta = t[k - 1]
+            loc = (k - 1, k, (stamp - ta) / (t[k] - ta))
+        self._memo = (stamp, loc)
+        return loc
 
     def at(self, stamp_ns: int) -> Pose2D:
-        """The pose at ``stamp_ns``, interpolated; raises :class:`PoseUnavailable` if uncovered."""
-        a, b, w = self._locate(operator.index(stamp_ns))
+        """The pose at ``stamp_ns``, interpolated; raises :class:`PoseUnavailable` if uncovered.
+
+        Same values as :func:`framework.geometry.interpolate_pose` of the bracketing samples
+        (its arithmetic, inlined: this is called once per sensor view)."""
+        a, b, w = self._locate(stamp_ns)
+        p = self._p
+        pa = p[a]
         if a == b:
-            return self._p[a]
-        return interpolate_pose(self._p[a], self._p[b], w)
+            return pa
+        pb = p[b]
+        ax, ay, ath = pa.x, pa.y, pa.theta
+        dth = (pb.theta - ath + _PI) % _TAU - _PI
+        th = (ath + w * dth + _PI) % _TAU - _PI
+        return make_pose(ax + w * (pb.x - ax), ay + w * (pb.y - ay), th)
 
     def covariance_at(self, stamp_ns: int) -> np.ndarray | None:
-        """The 3x3 covariance at ``stamp_ns``, linearly interpolated; None if a sample has none."""
-        a, b, w = self._locate(operator.index(stamp_ns))
+        """The 3x3 covariance at ``stamp_ns``, linearly interpolated; None if a sample has none.
+
+        A new array each call: ``(1 - w) ca + w cb`` between the bracketing samples."""
+        a, b, w = self._locate(stamp_ns)
         ca, cb = self._cov[a], self._cov[b]
         if ca is None or cb is None:
             return None
         if a == b:
             return ca.copy()
-        return (1.0 - w) * ca + w * cb
+        out = np.empty((3, 3))
+        lerp_3x3(ca, cb, w, out)
+        return out
 
     def at_many(self, stamps_ns: np.ndarray) -> np.ndarray:
         """Poses ``(n, 3)`` (x m, y m, theta rad) at integer ``stamps_ns`` (n,), vectorised.
@@ -191,8 +232,12 @@ class PoseTrack:
         bad = np.ones(s.shape, bool) if iv is None else (s < iv[0] - h) | (s > iv[1] + h)
         if bad.any():
             raise PoseUnavailable(int(s[np.argmax(bad)]), iv, h)
-        t = np.array(self._t[self._lo :], dtype=np.int64)
-        p = np.array([(q.x, q.y, q.theta) for q in self._p[self._lo :]], dtype=np.float64)
+        # only the samples that bracket the query: O(k + log n), not a copy of the track
+        lo, hi = self._lo, len(self._t)
+        first = max(bisect_left(self._t, int(s.min()), lo, hi) - 1, lo)
+        last = min(bisect_left(self._t, int(s.max()), lo, hi) + 1, hi)
+        t = np.array(self._t[first:last], dtype=np.int64)
+        p = np.array([(q.x, q.y, q.theta) for q in self._p[first:last]], dtype=np.float64)
         n = len(t)
         k = np.searchsorted(t, s, side="left")
         exact = (k < n) & (t[np.minimum(k, n - 1)] == s)

@@ -54,7 +54,7 @@ from numba import njit
 from pydantic import Field
 
 from framework.geometry import Pose2D
-from framework.observations import Observation, PoseObservation
+from framework.observations import Observation, make_pose_observation
 from framework.sensors import TOPIC_POSE, LogicalSensor, Posting, SensorConfig, SensorContext
 from plugins.encoders.observations import (
     TOPIC_STEERING,
@@ -74,6 +74,7 @@ DEFAULT_WHEELBASE_M = 0.90
 _HALF = COUNTER_MODULUS >> 1
 _MASK = COUNTER_MODULUS - 1
 _SERIES_H = 1e-2  # below this |dtheta/2| the sinc and its derivative use their series
+_COV_CHUNK = 1024  # posted covariances per preallocated (n, 3, 3) chunk
 
 STATE_SIZE = 18
 State = tuple[float, ...]
@@ -159,10 +160,10 @@ def _step(
     var_eps: float,
     var_delta: float,
     new_reading: bool,
-) -> tuple[float, float, float, np.ndarray]:  # pragma: no cover - compiled
+) -> None:  # pragma: no cover - compiled
     """:func:`propagate`'s kernel, in place on the state array ``s``; ``new_reading``: the
-    steering reading is new since the last step (``D`` starts from 0). Returns
-    :func:`_read` of the new state. Scalar code, ~60 flops: the pose track's hot path."""
+    steering reading is new since the last step (``D`` starts from 0). Scalar code, ~60
+    flops."""
     if new_reading:
         s[12] = s[13] = s[14] = 0.0
     x, y, th, pxx, pxy, pxt, pyy, pyt, ptt = s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8]
@@ -223,7 +224,60 @@ def _step(
     s[9], s[10], s[11] = acx + es * gsx, acy + es * gsy, ct + es * gst
     s[12], s[13], s[14] = mx + wd * gdx, my + wd * gdy, mt + wd * gdt
     s[15], s[16], s[17] = var_q * gsx, var_q * gsy, var_q * gst
-    return _read(s)
+
+
+P_WHEELBASE, P_K_D, P_VAR_Q, P_VAR_EPS, P_OFFSET = range(5)
+"""Indices of the sensor's constant parameters in the array :func:`_wheel_sample` reads:
+wheelbase (m), ``k_d`` (m^2 / m), ``c^2 / 12`` (m^2), ``slip_sigma^2`` and the vehicle-frame
+origin's offset ahead of the rear axle (m)."""
+
+
+@njit(cache=True)
+def _wheel_sample(
+    s: np.ndarray,
+    params: np.ndarray,
+    cov_out: np.ndarray,
+    ds: float,
+    delta: float,
+    var_delta: float,
+    new_reading: bool,
+) -> tuple[float, float, float]:  # pragma: no cover - compiled
+    """The sensor's per-wheel-sample kernel: :func:`_step` by ``ds`` m at ``delta`` rad
+    (none when ``ds == 0``), then the pose at the vehicle-frame origin ``params[P_OFFSET]``
+    m ahead of the rear axle: returns ``(x, y, theta)`` (m, m, rad in ``[-pi, pi)``) and
+    writes its 3x3 covariance ``J P J'`` into ``cov_out``. One call per sample, so that
+    the posted pose costs one crossing into compiled code and no array allocation."""
+    if ds != 0.0:
+        _step(
+            s,
+            ds,
+            delta,
+            params[P_WHEELBASE],
+            params[P_K_D] * abs(ds),
+            params[P_VAR_Q],
+            params[P_VAR_EPS],
+            var_delta,
+            new_reading,
+        )
+    x, y = s[0], s[1]
+    th = (s[2] + math.pi) % (2.0 * math.pi) - math.pi
+    pxx, pxy, pxt, pyy, pyt, ptt = s[3], s[4], s[5], s[6], s[7], s[8]
+    off = params[P_OFFSET]
+    if off != 0.0:
+        c, sn = math.cos(th), math.sin(th)
+        a, b = -off * sn, off * c  # J = [[1, 0, a], [0, 1, b], [0, 0, 1]]
+        x, y = x + off * c, y + off * sn
+        pxx, pxy, pyy = (
+            pxx + 2.0 * a * pxt + a * a * ptt,
+            pxy + a * pyt + b * pxt + a * b * ptt,
+            pyy + 2.0 * b * pyt + b * b * ptt,
+        )
+        pxt, pyt = pxt + a * ptt, pyt + b * ptt
+    m = cov_out
+    m[0, 0], m[0, 1], m[0, 2] = pxx, pxy, pxt
+    m[1, 0], m[1, 1], m[1, 2] = pxy, pyy, pyt
+    m[2, 0], m[2, 1], m[2, 2] = pxt, pyt, ptt
+    return x, y, th
 
 
 class OdometryConfig(SensorConfig):
@@ -275,14 +329,17 @@ class OdometrySensor(LogicalSensor):
 
     def __init__(self, config: OdometryConfig, context: SensorContext) -> None:
         super().__init__(config, context)
-        self._L = config.wheelbase_m
-        self._var_eps = config.slip_sigma**2
-        self._k_d = config.slip_walk_sigma_m**2
         sd = config.steering_sigma_deg
         self._var_d_fixed = None if sd is None else math.radians(sd) ** 2
         self._wheel_src = config.wheel_source
         self._steer_src = config.steering_source
-        self._offset = config.rear_axle_offset_m
+        self._params = np.zeros(5)
+        self._params[P_WHEELBASE] = config.wheelbase_m
+        self._params[P_K_D] = config.slip_walk_sigma_m**2
+        self._params[P_VAR_EPS] = config.slip_sigma**2
+        self._params[P_OFFSET] = config.rear_axle_offset_m
+        self._covs = np.empty((_COV_CHUNK, 3, 3))  # posted covariances are views of a chunk
+        self._n_covs = 0
         self._s: np.ndarray | None = None
         self._delta = 0.0
         self._have_steering = False
@@ -326,6 +383,7 @@ class OdometrySensor(LogicalSensor):
         self._cpr = counts_per_rev
         self._c = metres_per_count(self.config.wheel_diameter_m, counts_per_rev)
         self._var_q = self._c * self._c / 12.0
+        self._params[P_VAR_Q] = self._var_q
         self._counts_per_ns = self.config.max_speed_m_s * 1e-9 / self._c
 
     def _wheel(self, obs: EncoderCounts) -> list[Posting]:
@@ -337,13 +395,13 @@ class OdometrySensor(LogicalSensor):
         if obs.counts_per_rev != self._cpr:
             self._set_resolution(obs.counts_per_rev)
         stamp, count, s = obs.stamp_ns, obs.counter, self._s
+        diff = 0
         if s is None:
             if not self._have_steering:
                 self._no_steering += 1
                 self.context.drops.add(self.name, "no_steering")
                 return []
             s = self._s = np.array(self._start_state(stamp))
-            x, y, th, cov = _read(s)
         else:
             diff = ((count - self._ref + _HALF) & _MASK) - _HALF
             limit = self._counts_per_ns * (stamp - self._last_ns) + 1.0
@@ -352,37 +410,20 @@ class OdometrySensor(LogicalSensor):
                 self._jumps += 1
                 self.context.drops.add(self.name, "counter_jump")
                 return []
-            if diff:
-                ds = diff * self._c
-                x, y, th, cov = _step(
-                    s,
-                    ds,
-                    self._delta,
-                    self._L,
-                    self._k_d * (ds if ds > 0.0 else -ds),
-                    self._var_q,
-                    self._var_eps,
-                    self._var_d,
-                    self._new_reading,
-                )
-                self._new_reading = False
-                self._steps += 1
-            else:
-                x, y, th, cov = _read(s)
+        i = self._n_covs
+        if i == _COV_CHUNK:
+            self._covs, i = np.empty((_COV_CHUNK, 3, 3)), 0
+        cov = self._covs[i]
+        x, y, th = _wheel_sample(
+            s, self._params, cov, diff * self._c, self._delta, self._var_d, self._new_reading
+        )
+        if diff:
+            self._new_reading = False
+            self._steps += 1
+        self._n_covs = i + 1
         self._ref, self._last_ns = count, stamp
         self._poses += 1
-        if self._offset:
-            x, y, cov = self._origin(x, y, th, cov)
-        return [(TOPIC_POSE, PoseObservation(stamp, self.name, Pose2D(x, y, th), cov))]
-
-    def _origin(
-        self, x: float, y: float, th: float, cov: np.ndarray
-    ) -> tuple[float, float, np.ndarray]:
-        """The vehicle-frame origin ``rear_axle_offset_m`` ahead of the rear axle."""
-        off = self._offset
-        c, sn = math.cos(th), math.sin(th)
-        j = np.array(((1.0, 0.0, -off * sn), (0.0, 1.0, off * c), (0.0, 0.0, 1.0)))
-        return x + off * c, y + off * sn, j @ cov @ j.T
+        return [(TOPIC_POSE, make_pose_observation(stamp, self.name, x, y, th, cov))]
 
     def _start_state(self, stamp_ns: int) -> State:
         cfg: OdometryConfig = self.config

@@ -211,3 +211,97 @@ def test_constructor_validation() -> None:
         Blackboard(max_buffer=0)
     with pytest.raises(TypeError):
         board("a").post("a", Observation(1.5, "a"))  # type: ignore[arg-type]
+
+
+class ReferenceBlackboard:
+    """The policy of the module docstring written the slow, obvious way: a list of pending
+    entries per topic, the released keys of each topic in release order, a sort per release."""
+
+    def __init__(self, *, max_buffer: int, dedup_window: int) -> None:
+        self.max_buffer, self.dedup_window = max_buffer, dedup_window
+        self.pending_by_topic: dict[str, list[tuple[int, int, Observation]]] = {}
+        self.released_keys: dict[str, list[tuple[str, int]]] = {}
+        self.newest: dict[str, int] = {}
+        self.watermark: int | None = None
+        self.seq = self.reordered = 0
+        self.drops = DropCounter()
+
+    def add_topic(self, topic: str) -> None:
+        self.pending_by_topic.setdefault(topic, [])
+        self.released_keys.setdefault(topic, [])
+
+    def post(self, topic: str, o: Observation) -> bool:
+        key = (o.source, o.stamp_ns)
+        pending = self.pending_by_topic.get(topic)
+        if pending is None:
+            reason = "unknown_topic"
+        elif key in [(p.source, p.stamp_ns) for _, _, p in pending] or (
+            self.dedup_window and key in self.released_keys[topic][-self.dedup_window :]
+        ):
+            reason = "duplicate"
+        elif self.watermark is not None and o.stamp_ns < self.watermark:
+            reason = "late"
+        elif len(pending) >= self.max_buffer:
+            reason = "overflow"
+        else:
+            if topic in self.newest and o.stamp_ns < self.newest[topic]:
+                self.reordered += 1
+            else:
+                self.newest[topic] = o.stamp_ns
+            pending.append((o.stamp_ns, self.seq, o))
+            self.seq += 1
+            return True
+        self.drops.add(o.source, reason)
+        return False
+
+    def release(self, w: int) -> list[tuple[str, Observation]]:
+        self.watermark = w if self.watermark is None else max(w, self.watermark)
+        out = []
+        for topic, pending in self.pending_by_topic.items():
+            for e in [e for e in pending if e[0] <= self.watermark]:
+                pending.remove(e)
+                out.append((e[0], topic, e[1], e[2]))
+        out.sort(key=lambda e: e[:3])
+        for _, topic, _, o in out:
+            self.released_keys[topic].append((o.source, o.stamp_ns))
+        return [(topic, o) for _, topic, _, o in out]
+
+
+@pytest.mark.parametrize(("dedup_window", "max_buffer"), [(0, 40), (3, 8), (50, 500), (4096, 60)])
+def test_matches_the_reference_policy_on_a_seeded_stream(
+    dedup_window: int, max_buffer: int
+) -> None:
+    """Long enough for every topic to forget keys in bulk several times (more than
+    ``_PURGE_MIN`` keys each); re-sends of recent and of old observations, late and
+    out-of-order posts, watermarks that move back, unregistered topics."""
+    rng = np.random.default_rng(dedup_window + max_buffer)
+    bb = board("a", "b", "c", max_buffer=max_buffer, dedup_window=dedup_window)
+    ref = ReferenceBlackboard(max_buffer=max_buffer, dedup_window=dedup_window)
+    for t in ("a", "b", "c"):
+        ref.add_topic(t)
+    history: list[tuple[str, Observation]] = []
+    now = 0
+    for step in range(8_000):
+        if history and rng.random() < 0.15:  # a re-send, of a recent or an old observation
+            back = int(rng.integers(1, min(len(history), 3 * dedup_window + 10) + 1))
+            topic, o = history[-back]
+        else:
+            topic = str(rng.choice(["a", "b", "c", "nope"], p=[0.4, 0.3, 0.29, 0.01]))
+            o = Observation(now + int(rng.integers(-30, 20)), str(rng.choice(["s0", "s1"])))
+            history.append((topic, o))
+        assert bb.post(topic, o) == ref.post(topic, o), step
+        now += int(rng.integers(0, 3))
+        if rng.random() < 0.2:
+            w = now - int(rng.integers(-5, 40))  # sometimes below the previous watermark
+            assert bb.release(w) == ref.release(w), step
+            assert bb.watermark_ns == ref.watermark
+    for t in ("a", "b", "c"):
+        assert bb.pending(t) == len(ref.pending_by_topic[t])
+        # what a topic remembers stays bounded: forgotten keys are purged
+        assert len(bb._topics[t].keys) <= bb.pending(t) + 2 * dedup_window + 2 * 1024
+    left = [e[0] for p in ref.pending_by_topic.values() for e in p]
+    assert bb.flush() == (ref.release(max(left)) if left else [])
+    assert bb.drops.by_source() == ref.drops.by_source()
+    assert bb.reordered == ref.reordered
+    assert sum(bb.counts.values()) == bb.released + bb.drops.total
+    assert set(bb.drops.by_reason()) >= {"late", "duplicate", "unknown_topic"}

@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from framework.blackboard import DropCounter
-from framework.geometry import Pose2D, wrap_angle
+from framework.geometry import Pose2D, interpolate_pose, wrap_angle
 from framework.pose_track import PoseTrack, PoseUnavailable
 
 MS = 1_000_000
@@ -212,3 +212,62 @@ def test_at_many_equals_at_hypothesis(
         p = track.at(int(q))
         assert row[:2] == pytest.approx([p.x, p.y], abs=1e-9)
         assert angle_diff(row[2], p.theta) < 1e-12
+
+
+def test_at_and_covariance_at_are_the_reference_interpolation_seeded() -> None:
+    """Bit for bit: ``at`` is :func:`interpolate_pose` of the bracketing samples and
+    ``covariance_at`` is ``(1 - w) ca + w cb``, at random stamps, at the samples, held ends."""
+    rng = np.random.default_rng(5)
+    track = PoseTrack(max_extrapolation_ns=7 * MS)
+    stamps = np.cumsum(rng.integers(1, 30 * MS, 300))
+    poses, covs = [], []
+    for s in stamps:
+        poses.append(random_pose(rng, 20.0))
+        m = rng.normal(size=(3, 3))
+        covs.append(m @ m.T)
+        track.add(int(s), poses[-1], covs[-1])
+    lo, hi = int(stamps[0]) - 7 * MS, int(stamps[-1]) + 7 * MS
+    for q in [*rng.integers(lo, hi + 1, 3000).tolist(), *stamps[::5].tolist(), lo, hi]:
+        k = int(np.searchsorted(stamps, q))
+        if k < len(stamps) and stamps[k] == q or k in (0, len(stamps)):
+            i = min(k, len(stamps) - 1)
+            want, want_cov = poses[i], covs[i]
+        else:
+            w = (q - int(stamps[k - 1])) / int(stamps[k] - stamps[k - 1])
+            want = interpolate_pose(poses[k - 1], poses[k], w)
+            want_cov = (1.0 - w) * covs[k - 1] + w * covs[k]
+        for _ in range(2):  # the second call is answered from the remembered lookup
+            assert track.at(q) == want
+            got = track.covariance_at(q)
+            assert got is not None and np.array_equal(got, want_cov)
+        assert not np.shares_memory(got, track.covariance_at(q))
+
+
+def test_a_new_sample_renews_the_lookup_of_a_held_stamp() -> None:
+    """A stamp past the last sample is held; once a later sample arrives it interpolates."""
+    track = PoseTrack(max_extrapolation_ns=20)
+    track.add(0, Pose2D(0.0, 0.0, 0.0), np.eye(3))
+    track.add(100, Pose2D(1.0, 0.0, 0.0), np.eye(3))
+    assert track.at(110) == Pose2D(1.0, 0.0, 0.0)
+    np.testing.assert_array_equal(track.covariance_at(110), np.eye(3))
+    track.add(200, Pose2D(2.0, 0.0, 0.0), 3 * np.eye(3))
+    assert track.at(110) == Pose2D(1.1, 0.0, 0.0)
+    np.testing.assert_allclose(track.covariance_at(110), 1.2 * np.eye(3), rtol=1e-15)
+
+
+def test_add_checks_the_covariance_like_numpy() -> None:
+    """Non-finite entries anywhere, other dtypes and layouts, nested lists."""
+    track = PoseTrack()
+    for i in range(9):
+        bad = np.eye(3)
+        bad.flat[i] = np.inf if i % 2 else np.nan
+        with pytest.raises(ValueError, match="finite 3x3"):
+            track.add(i, Pose2D(0.0, 0.0, 0.0), bad)
+    assert len(track) == 0
+    assert track.add(1, Pose2D(0.0, 0.0, 0.0), np.eye(3, dtype=np.float32))
+    assert track.add(2, Pose2D(0.0, 0.0, 0.0), np.asfortranarray(2 * np.eye(3)))
+    assert track.add(3, Pose2D(0.0, 0.0, 0.0), [[1.0, 0, 0], [0, 1, 0], [0, 0, 1]])  # type: ignore[arg-type]
+    assert track.add(4, Pose2D(1e308, 1e308, 0.0), np.full((3, 3), 1e308))  # finite, huge
+    with pytest.raises(ValueError, match="not finite"):
+        track.add(5, Pose2D(np.nan, 0.0, 0.0))
+    np.testing.assert_array_equal(track.covariance_at(2), 2 * np.eye(3))

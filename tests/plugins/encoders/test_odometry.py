@@ -395,3 +395,52 @@ def test_no_count_change_posts_the_same_pose():
     b = odo.consume(TOPIC_WHEEL, EncoderCounts(seconds_to_ns(0.02), "wheel", 5, 512))[0][1]
     assert a.pose == b.pose and np.array_equal(a.covariance, b.covariance)
     assert b.stamp_ns == seconds_to_ns(0.02) and odo.counters()["steps"] == 0
+
+
+def test_posted_poses_are_propagate_and_the_offset_jacobian_seeded():
+    """Through the sensor, 3000 wheel samples (counter wraps, standstills, reversing, a new
+    steering reading every third sample) against the public :func:`propagate` and the
+    vehicle-frame origin ``J P J'`` in numpy; every posted covariance keeps its value after
+    later samples (they are views of preallocated chunks, of 1024 each)."""
+    rng = np.random.default_rng(11)
+    off = 0.35
+    cfg = OdometryConfig(
+        name="odo",
+        kind="odometry",
+        start=(2.0, -1.0, 40.0),
+        start_sigma=(0.01, 0.02, 0.5),
+        rear_axle_offset_m=off,
+    )
+    odo = OdometrySensor(cfg, context(None, "odo"))
+    var_eps, var_q, k_d = 0.005**2, C * C / 12, 0.005**2
+    count, delta, sigma_d, s, new = 65_000, 0.0, 1e-3, None, False
+    posted, want = [], []
+    for k in range(3000):
+        stamp = seconds_to_ns(0.02 * k)
+        if k % 3 == 0:
+            delta = float(rng.uniform(-0.45, 0.45))
+            odo.consume(TOPIC_STEERING, SteeringReading(stamp, "steer", 0, 0.0, delta, sigma_d))
+            new = True
+        diff = int(rng.choice([0, *range(-20, 60)]))
+        count = (count + diff) % 65536
+        ((_, obs),) = odo.consume(TOPIC_WHEEL, EncoderCounts(stamp, "wheel", count, 512))
+        if s is None:
+            axle = Pose2D(2.0, -1.0, math.radians(40.0)).compose(Pose2D(-off, 0.0, 0.0))
+            s = initial_state(axle, (0.01, 0.02, math.radians(0.5)))
+        elif diff:
+            if new:
+                s = s[:12] + (0.0, 0.0, 0.0) + s[15:]
+                new = False
+            ds = diff * C
+            s = propagate(s, ds, delta, 0.9, k_d * abs(ds), var_q, var_eps, sigma_d**2)
+        th = wrap_angle(s[2])
+        c, sn = math.cos(th), math.sin(th)
+        j = np.array(((1.0, 0.0, -off * sn), (0.0, 1.0, off * c), (0.0, 0.0, 1.0)))
+        want.append(((s[0] + off * c, s[1] + off * sn, th), j @ covariance(s) @ j.T))
+        posted.append((obs, obs.covariance.copy()))
+    assert odo.state == pytest.approx(s, rel=0, abs=0)
+    for (obs, at_post), ((x, y, th), cov) in zip(posted, want, strict=True):
+        assert (obs.pose.x, obs.pose.y, obs.pose.theta) == pytest.approx((x, y, th), abs=1e-12)
+        np.testing.assert_allclose(obs.covariance, cov, rtol=1e-12, atol=1e-18)
+        assert np.array_equal(obs.covariance, at_post)
+    assert odo.counters()["poses"] == 3000 and odo.counters()["counter_jumps"] == 0
