@@ -21,7 +21,7 @@ $(STAMP_TEST): pyproject.toml | $(PY)
 	touch $@ $(STAMP_DEMO)
 
 demo: $(STAMP_DEMO)
-	$(VENV)/bin/gridfuse run pipelines/cylinder.yaml --png runs/png
+	$(VENV)/bin/gridfuse run pipelines/cylinder.yaml --png runs/png --overwrite
 
 test: $(STAMP_TEST)
 	$(VENV)/bin/ruff check framework plugins tests benchmarks

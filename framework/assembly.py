@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from framework.blackboard import DropCounter
+from framework.config.paths import PathNotAllowed, PathPolicy
 from framework.config.pipeline import PipelineBase
 from framework.decisions import DecisionRule
 from framework.fusion.base import FusionStrategy
@@ -49,20 +50,34 @@ def sensor_rng(seed: int, name: str) -> np.random.Generator:
     return np.random.default_rng([seed, zlib.crc32(name.encode())])
 
 
-def assemble(config: PipelineBase, registry: Registry, config_path: Path) -> Assembly:
-    """Build every component of ``config``; raises :class:`AssemblyError` naming the part."""
-    config_dir = config_path.resolve().parent
+def assemble(
+    config: PipelineBase,
+    registry: Registry,
+    config_path: Path,
+    *,
+    paths: PathPolicy | None = None,
+) -> Assembly:
+    """Build every component of ``config``; raises :class:`AssemblyError` naming the part.
+
+    Paths in the config resolve against its folder and are confined by ``paths`` (default:
+    :meth:`PathPolicy.for_config`, the config's folder and the working directory)."""
+    policy = PathPolicy.for_config(Path(config_path)) if paths is None else paths
+    config_dir = policy.config_dir
     world = None
     if config.world is not None:
         from framework.sim.world import load_world
 
-        world = load_world(config_dir / config.world)
+        try:
+            world_path = policy.resolve(config.world, "world")
+        except PathNotAllowed as exc:
+            raise AssemblyError(str(exc)) from exc
+        world = load_world(world_path)
     vehicle = registry.vehicles.get(config.vehicle.kind)(config.vehicle)  # type: ignore[attr-defined]
     if world is not None:
         vehicle.bind_world(world)
     geometry = grid_geometry(config)
     drops = DropCounter()
-    sensors, models = _build_sensors(config, registry, world, vehicle, geometry, config_dir, drops)
+    sensors, models = _build_sensors(config, registry, world, vehicle, geometry, policy, drops)
     g = config.grid
 
     def make_grid() -> OccupancyGrid:
@@ -82,7 +97,7 @@ def _build_sensors(
     world: Any,
     vehicle: Vehicle,
     geometry: GridGeometry,
-    config_dir: Path,
+    paths: PathPolicy,
     drops: DropCounter,
 ) -> tuple[list[LogicalSensor], dict[str, RangeSensorModel]]:
     sensors: list[LogicalSensor] = []
@@ -93,8 +108,9 @@ def _build_sensors(
             true_pose=vehicle.true_pose,
             rng=sensor_rng(config.run.seed, scfg.name),
             grid_resolution_m=geometry.resolution_m,
-            config_dir=config_dir,
+            config_dir=paths.config_dir,
             drops=drops,
+            paths=paths,
             vehicle=vehicle,
             seed=zlib.crc32(f"{config.run.seed}/{scfg.name}".encode()),
         )

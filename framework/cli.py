@@ -8,6 +8,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from framework.config.paths import PathPolicy, add_path_option
 from framework.plugin_manager import PluginLoadError, Plugins, load_plugins
 
 
@@ -37,6 +38,11 @@ def cmd_validate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _paths(args: argparse.Namespace) -> PathPolicy:
+    """The path policy of ``args.pipeline`` (confined unless ``--allow-outside-paths``)."""
+    return PathPolicy.for_config(Path(args.pipeline), confine=not args.allow_outside_paths)
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     from framework.assembly import AssemblyError, assemble
     from framework.outputs import write_pngs
@@ -47,12 +53,15 @@ def cmd_run(args: argparse.Namespace) -> int:
     config = _read_config(args.pipeline, plugins)
     if config is None:
         return 2
+    rrd = None if args.no_record else Path(args.rrd or Path("runs") / f"{config.name}.rrd")
+    if rrd is not None and rrd.exists() and not args.overwrite:
+        print(f"{rrd}: exists; pass --overwrite to replace it (or --rrd PATH)", file=sys.stderr)
+        return 2
     try:
-        asm = assemble(config, plugins.registry, Path(args.pipeline))
+        asm = assemble(config, plugins.registry, Path(args.pipeline), paths=_paths(args))
     except (AssemblyError, OSError, ValueError) as exc:
         print(f"{args.pipeline}: {exc}", file=sys.stderr)
         return 2
-    rrd = None if args.no_record else Path(args.rrd or Path("runs") / f"{config.name}.rrd")
     recorder = Recorder(f"gridfuse-{config.name}", path=rrd, spawn=args.spawn)
     try:
         summary = run_pipeline(asm, recorder, progress=sys.stderr)
@@ -95,6 +104,8 @@ def build_parser(plugins: Plugins | None = None) -> argparse.ArgumentParser:
     run.add_argument("--spawn", action="store_true", help="also open the rerun viewer")
     run.add_argument("--png", metavar="DIR", help="write the final maps as PNG files")
     run.add_argument("--json", metavar="PATH", help="write the summary as JSON")
+    run.add_argument("--overwrite", action="store_true", help="replace an existing recording file")
+    add_path_option(run)
     run.set_defaults(func=cmd_run)
     val = sub.add_parser("validate", help="check a pipeline file; constructs nothing")
     val.add_argument("pipeline")

@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from framework.config.paths import PathPolicy, add_path_option
 from framework.observations import RawReading
 from framework.plugin_manager import Plugins
 from framework.runner import Runner
@@ -173,7 +174,9 @@ def _config_facts(config: Any) -> dict[str, Any]:
     }
 
 
-def _run_one(path: Path, plugins: Plugins, seed_override: int | None) -> tuple[Any, RawTapRunner]:
+def _run_one(
+    path: Path, plugins: Plugins, seed_override: int | None, confine_paths: bool = True
+) -> tuple[Any, RawTapRunner]:
     from framework.assembly import assemble
     from framework.config.pipeline import load_pipeline
     from framework.recording import Recorder
@@ -182,8 +185,11 @@ def _run_one(path: Path, plugins: Plugins, seed_override: int | None) -> tuple[A
     if seed_override is not None:
         run_cfg = config.run.model_copy(update={"seed": seed_override})
         config = config.model_copy(update={"run": run_cfg})
+    paths = PathPolicy.for_config(path, confine=confine_paths)
     runner = RawTapRunner(
-        assemble(config, plugins.registry, path), Recorder("gridfuse-compare", path=None), None
+        assemble(config, plugins.registry, path, paths=paths),
+        Recorder("gridfuse-compare", path=None),
+        None,
     )
     return config, runner
 
@@ -209,7 +215,11 @@ def compare_raw(runs: Iterable[PipelineRun]) -> list[RawComparison]:
 
 
 def compare_pipelines(
-    paths: list[Path], plugins: Plugins, *, seed_override: int | None = None
+    paths: list[Path],
+    plugins: Plugins,
+    *,
+    seed_override: int | None = None,
+    confine_paths: bool = True,
 ) -> ComparisonResult:
     """Run every pipeline in ``paths`` (no recording) and compare their raw data and metrics.
 
@@ -219,7 +229,7 @@ def compare_pipelines(
     paths = [Path(p) for p in paths]
     done = []
     for path in paths:
-        config, runner = _run_one(path, plugins, seed_override)
+        config, runner = _run_one(path, plugins, seed_override, confine_paths)
         summary = runner.run().as_dict()
         done.append((config, summary, runner.raw_streams))
     labels = _labels([c.name for c, _, _ in done], paths)
@@ -284,6 +294,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="exit 1 if the raw streams of same-named sources differ",
     )
+    add_path_option(parser)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -299,7 +310,12 @@ def run(args: argparse.Namespace) -> int:
         print("gridfuse compare: --seed must be >= 0", file=sys.stderr)
         return 2
     try:
-        result = compare_pipelines(args.pipelines, args.plugins, seed_override=args.seed)
+        result = compare_pipelines(
+            args.pipelines,
+            args.plugins,
+            seed_override=args.seed,
+            confine_paths=not args.allow_outside_paths,
+        )
     except ConfigError as exc:
         print(str(exc), file=sys.stderr)
         return 2

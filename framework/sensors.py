@@ -22,6 +22,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from framework.blackboard import DropCounter
+from framework.config.paths import PathPolicy
 from framework.geometry import Pose2D
 from framework.observations import Observation, seconds_to_ns
 from framework.sensor_models import RangeSensorModel
@@ -51,7 +52,8 @@ class SensorConfig(BaseModel):
 class SensorContext:
     """What a sensor may use: the simulated world (None on hardware), the vehicle's true pose
     (simulation only), a seeded random generator of its own (and the seed it came from), the
-    grid size, the config folder, the run's drop counter (readings a sensor refuses to post
+    grid size, the config folder (and :meth:`resolve_path` for paths in the sensor's config),
+    the run's drop counter (readings a sensor refuses to post
     are counted there with their reason) and, in simulation, the vehicle itself (its true
     ``state``, for encoders)."""
 
@@ -63,6 +65,15 @@ class SensorContext:
     drops: DropCounter = field(default_factory=DropCounter)
     seed: int = 0
     vehicle: Vehicle | None = None
+    paths: PathPolicy | None = None
+
+    def resolve_path(self, value: str | Path, key: str) -> Path:
+        """A path written in this sensor's config at ``key``, resolved against the config's
+        folder and confined by the run's :class:`PathPolicy` (raises ``PathNotAllowed``, a
+        ``ValueError``, when it leads outside)."""
+        if self.paths is None:
+            return (self.config_dir / Path(value)).resolve()
+        return self.paths.resolve(value, key)
 
 
 class LogicalSensor(ABC):

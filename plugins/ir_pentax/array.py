@@ -133,7 +133,7 @@ class PentaxArraySensor(LogicalSensor):
         self.calibration = (
             default_calibration()
             if config.calibration is None
-            else load_calibration(context.config_dir / config.calibration)
+            else load_calibration(context.resolve_path(config.calibration, "calibration"))
         )
         if config.model is None:
             self._model: RangeSensorModel = build_pentax_model(
