@@ -53,11 +53,27 @@ class MountConfig(BaseModel):
 
 
 class SerialPortConfig(BaseModel):
+    """The controller's line. ``port`` is a device path (``/dev/ttyUSB0``, ``COM3``); a pyserial
+    URL (``socket://host:port``, ``rfc2217://...``, ``loop://``) would let a config reach the
+    network, so it is refused unless ``allow_url`` says so (issue 8, config security)."""
+
     model_config = STRICT
-    port: str = Field(description="Device path or pyserial URL, e.g. /dev/ttyUSB0.")
+    port: str = Field(description="Device path, e.g. /dev/ttyUSB0 (a URL needs allow_url).")
+    allow_url: bool = Field(False, description="Accept a pyserial URL such as socket://h:p.")
     baud: int = Field(9600, gt=0, description="Line speed, baud.")
     timeout_s: float = Field(0.1, gt=0, description="Reply timeout per attempt, seconds.")
     retries: int = Field(2, ge=0, description="Extra attempts per scan.")
+
+    @model_validator(mode="after")
+    def _device_path(self) -> SerialPortConfig:
+        if "://" in self.port and not self.allow_url:
+            raise ValueError(
+                f"port {self.port!r} is a URL, not a device path; set allow_url: true to "
+                "use a pyserial URL (it may open a network connection)"
+            )
+        if not self.port.strip():
+            raise ValueError("port is empty")
+        return self
 
 
 class FaultsConfig(BaseModel):

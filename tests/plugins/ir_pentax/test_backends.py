@@ -101,3 +101,18 @@ def test_mounting_override_from_yaml(plugins, tmp_path):
     path = write_pipeline(tmp_path, f"{{name: ir, kind: ir_pentax, mounting: [{mounts}]}}")
     means, _ = mean_ranges(plugins, path)
     np.testing.assert_allclose(means, 2.0, atol=0.06)  # all eight straight ahead, 2 m
+
+
+@pytest.mark.parametrize("url", ["socket://192.0.2.1:4001", "rfc2217://host:2217", "loop://"])
+def test_a_serial_url_is_refused_unless_allowed(plugins, tmp_path, url):
+    """A pyserial URL could reach the network from a config: refused by default, naming the
+    field, accepted with ``allow_url: true`` (the pipeline validates, nothing is opened)."""
+    from framework.config.errors import ConfigError
+    from framework.config.pipeline import load_pipeline
+
+    ir = f"{{name: ir, kind: ir_pentax, backend: serial, serial: {{port: '{url}'}}}}"
+    with pytest.raises(ConfigError, match=r"sensors\.1\.serial.*is a URL, not a device path"):
+        load_pipeline(write_pipeline(tmp_path, ir), plugins.registry)
+    allowed = ir.replace(f"port: '{url}'", f"port: '{url}', allow_url: true")
+    config = load_pipeline(write_pipeline(tmp_path, allowed), plugins.registry)
+    assert config.sensors[1].serial.port == url
