@@ -134,6 +134,38 @@ def center_point_cells(n, qc, uw, ray, win, width, height):
 
 
 @njit(cache=True, nogil=True, inline="always")
+def centres_inside(n, qc, uw, ray, width, height):
+    """Whether every bin centre of the beam lies in the grid: the cell coordinates
+    ``c + u d`` are monotone in ``u`` (rounding is), so the first and the last decide."""
+    cx, cy, dx, dy = ray[0], ray[1], ray[2], ray[3]
+    u0 = uw + 0.5 * qc
+    u1 = uw + (n - 1 + 0.5) * qc
+    x0, y0 = math.floor(cx + u0 * dx), math.floor(cy + u0 * dy)
+    x1, y1 = math.floor(cx + u1 * dx), math.floor(cy + u1 * dy)
+    return (min(x0, x1) >= 0 and min(y0, y1) >= 0 and max(x0, x1) < width
+            and max(y0, y1) < height)  # fmt: skip
+
+
+@njit(cache=True, nogil=True, inline="always")
+def center_point_cells_inside(n, qc, uw, ray, win, width):
+    """:func:`center_point_cells` for a beam whose bin centres all lie in the grid
+    (:func:`centres_inside`): no bounds checks, unsigned entry indices. Returns the number
+    of cells."""
+    cx, cy, dx, dy = ray[0], ray[1], ray[2], ray[3]
+    out_f, _, out_last = win
+    k = 0  # entries so far; the one being filled is k - 1
+    prev = -1
+    for j in range(n):
+        u = uw + (j + 0.5) * qc
+        f = int(math.floor(cy + u * dy)) * width + int(math.floor(cx + u * dx))
+        k += int(f != prev)
+        out_f[np.uint64(k - 1)] = f
+        out_last[np.uint64(k - 1)] = j
+        prev = f
+    return k
+
+
+@njit(cache=True, nogil=True, inline="always")
 def group_masses(masses, b, first, k, win):
     """``win``'s masses: the summed mass (in bin order) of the bins of each centre cell."""
     _, out_m, out_last = win
@@ -312,7 +344,10 @@ def _make_kernels(stamp):
             k = 0
             first = 0
             if rasterizer == CENTER_POINT:
-                k, first = center_point_cells(n, qc, uw, ray, win, width, height)
+                if centres_inside(n, qc, uw, ray, width, height):
+                    k = center_point_cells_inside(n, qc, uw, ray, win, width)
+                else:
+                    k, first = center_point_cells(n, qc, uw, ray, win, width, height)
                 if rule == THESIS or first > 0:
                     group_masses(masses, b, first, k, win)
             elif inside:

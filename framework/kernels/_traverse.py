@@ -227,10 +227,13 @@ def _columns_add(lo, obs, k, walk, base, step, r_in, st_min, value, lmin, lmax):
     """The hot loop: ``k`` whole columns, each cell ``L = clamp(L + value)``. A column's
     cells are ``a`` (entry row) and ``c`` (exit row, ``== a`` in a one-cell column): both
     are loaded before either is stored, so when they coincide the second store repeats the
-    first, without a branch. Unsigned indices skip numba's negative-index fix-up.
+    first, without a branch. Unsigned indices skip numba's negative-index fix-up. A column
+    holds two cells when its exit row differs from its entry row, by one row in the
+    ray's minor direction (:data:`COLUMN_MIN_MINOR`), so the cells are ``k`` plus the
+    rows moved inside columns, summed once at the end.
     ``walk = (Y, dY, out_add, next_add, bits)``. Returns ``(n_cells, r_in)``."""
     big_y, d_y, out_add, next_add, bits = walk
-    n = 0
+    rows = 0  # rows moved inside columns: the two-cell columns, counted with a sign
     for _ in range(k):
         r_out = (big_y + out_add) >> bits
         r_next = (big_y + next_add) >> bits
@@ -242,18 +245,18 @@ def _columns_add(lo, obs, k, walk, base, step, r_in, st_min, value, lmin, lmax):
         lo[c] = clamp(lc + value, lmin, lmax)
         obs[a] = True
         obs[c] = True
-        n += 1 + int(c != a)
+        rows += r_out - r_in
         r_in = r_next
         big_y += d_y
         base += step
-    return n, r_in
+    return k + abs(rows), r_in
 
 
 @njit(cache=True, nogil=True, inline="always")
 def _columns_set(lo, obs, k, walk, base, step, r_in, st_min, value):
     """:func:`_columns_add` for the ``thesis`` rule, which sets free cells to ``value``."""
     big_y, d_y, out_add, next_add, bits = walk
-    n = 0
+    rows = 0  # rows moved inside columns: the two-cell columns, counted with a sign
     for _ in range(k):
         r_out = (big_y + out_add) >> bits
         r_next = (big_y + next_add) >> bits
@@ -263,11 +266,11 @@ def _columns_set(lo, obs, k, walk, base, step, r_in, st_min, value):
         lo[c] = value
         obs[a] = True
         obs[c] = True
-        n += 1 + int(c != a)
+        rows += r_out - r_in
         r_in = r_next
         big_y += d_y
         base += step
-    return n, r_in
+    return k + abs(rows), r_in
 
 
 @njit(cache=True, nogil=True, inline="always")
