@@ -17,7 +17,7 @@ import sys
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
-BENCHMARKS = ["bench_kernels", "bench_octomap", "bench_ir_decoder", "bench_odometry", "bench_room"]
+BENCHMARKS = ["bench_kernels", "bench_octomap", "bench_ir_decoder", "bench_odometry", "bench_room", "bench_config"]
 
 
 def machine_info() -> dict:

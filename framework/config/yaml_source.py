@@ -44,6 +44,7 @@ matters, e.g. a ``str`` field refuses a bool):
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -320,7 +321,35 @@ def _read_text(path: Path, name: str, max_bytes: int) -> str:
         raise ConfigError([_issue_at(name, before, len(before), message)]) from None
 
 
+_FLOW_TOKENS = re.compile(r"""[\[\]{}]|'(?:[^']|'')*'|"(?:[^"\\]|\\.)*"|#[^\n]*""")
+
+
+def _flow_depth_check(text: str, name: str, max_depth: int) -> None:
+    """Reject flow brackets nested deeper than ``max_depth`` before PyYAML scans them.
+
+    PyYAML's scanner looks ahead through every open flow collection (each is a possible
+    simple key) and costs O(depth^2): 10,000 nested ``[`` take about 0.3 s before the
+    composer's depth check can say no. This pass counts ``[ { ] }`` outside quoted strings
+    and comments in one regex sweep. It can only under-count (a ``'`` or ``#`` inside a plain
+    scalar hides what follows on the line), never reject a file the composer would accept:
+    a flow collection at bracket depth ``d`` is at least at depth ``d`` of the document.
+    """
+    if text.count("[") + text.count("{") <= max_depth:
+        return
+    depth = 0
+    for match in _FLOW_TOKENS.finditer(text):
+        token = match.group()
+        if token in "[{":
+            depth += 1
+            if depth > max_depth:
+                message = f"nested deeper than {max_depth} levels"
+                raise ConfigError([_issue_at(name, text, match.start(), message)])
+        elif token in "]}":
+            depth = max(depth - 1, 0)
+
+
 def _compose(text: str, name: str, max_depth: int, max_aliases: int) -> Node | None:
+    _flow_depth_check(text, name, max_depth)
     loader = _LimitedLoader(text, max_depth, max_aliases)
     try:
         return loader.get_single_node()

@@ -27,6 +27,7 @@ from framework.config import (
     read_yaml,
     validate,
 )
+from tests.config import hostile
 
 # --------------------------------------------------------------------------- toy models
 
@@ -507,3 +508,46 @@ def test_every_value_maps_back_to_its_text(tmp_path_factory, tree, flow) -> None
     for loc, value in _leaves(tree):
         line, column = doc.mark(loc)
         assert lines[line - 1][column - 1 :].startswith(str(value)), (loc, text)
+
+
+@pytest.mark.parametrize(
+    ("make", "message"),
+    [
+        (hostile.alias_bomb, "alias"),
+        (hostile.oversize, "over the limit of 1000000 bytes"),
+        (hostile.deep, "nested deeper than 64 levels"),
+    ],
+    ids=["alias_bomb", "10_MB", "10000_levels"],
+)
+def test_hostile_files_are_rejected_with_a_clear_message(tmp_path: Path, make, message) -> None:
+    """Issue 8: each is rejected with a located message; how fast is measured by
+    ``benchmarks/bench_config.py`` (bar: 100 ms each), not asserted here."""
+    path = tmp_path / "hostile.yaml"
+    path.write_text(make())
+    with pytest.raises(ConfigError) as exc:
+        read_yaml(path)
+    assert str(exc.value).startswith(f"{path}:")
+    assert message in str(exc.value)
+
+
+def test_a_python_object_apply_config_runs_no_code(tmp_path: Path, plugins) -> None:
+    sentinel = tmp_path / hostile.SENTINEL_NAME
+    path = tmp_path / "evil.yaml"
+    path.write_text(hostile.python_payload(str(sentinel)))
+    from framework.config.pipeline import load_pipeline
+
+    with pytest.raises(ConfigError, match="python/object/apply"):
+        load_pipeline(path, plugins.registry)
+    assert not sentinel.exists()  # the payload did not run
+    with pytest.raises(ConfigError):
+        read_yaml(path)
+    assert not sentinel.exists()
+
+
+def test_brackets_in_strings_and_comments_do_not_count_as_nesting(tmp_path: Path) -> None:
+    deep = "[" * 100
+    text = f"name: demo  # {deep}\nnote: \"{deep}\"\nother: '{deep} it''s'\nlist: [[1], [2]]\n"
+    path = tmp_path / "ok.yaml"
+    path.write_text(text)
+    doc = read_yaml(path)
+    assert doc.data["note"] == deep and doc.data["list"] == [[1], [2]]
