@@ -17,7 +17,14 @@ import sys
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
-BENCHMARKS = ["bench_kernels", "bench_octomap", "bench_ir_decoder", "bench_odometry", "bench_room", "bench_config"]
+BENCHMARKS = [
+    "bench_kernels",
+    "bench_octomap",
+    "bench_ir_decoder",
+    "bench_odometry",
+    "bench_room",
+    "bench_config",
+]
 
 
 def machine_info() -> dict:
