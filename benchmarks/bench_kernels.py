@@ -8,10 +8,13 @@ warmed up (compiled), then all 50 scans are applied, ``REPETITIONS`` times on a 
 the median counts (the best is recorded too). Two workloads: one ``apply_beams`` call per
 scan (what a pipeline does, Python overhead included), and the 50 scans as one batch (the
 kernel alone). Cell updates are those ``apply_beams`` reports (free plus window cells).
+Each row carries the 1-minute load average before and after it (the machine is shared), and
+``exhaustive`` rows their ratio to ``center_point`` with the same rule.
 """
 
 from __future__ import annotations
 
+import os
 import time
 
 import numpy as np
@@ -93,6 +96,7 @@ def run() -> list[dict]:
     for name, batches in workloads.items():
         for rule in UPDATE_RULES:
             for rasterizer in RASTERIZERS:
+                load = os.getloadavg()[0]
                 seconds, best, updates = _time(batches, rasterizer, rule)
                 rows.append(
                     {
@@ -105,8 +109,15 @@ def run() -> list[dict]:
                         "cell_updates": updates,
                         "seconds_median": seconds,
                         "repetitions": REPETITIONS,
+                        "load_avg_1min": [load, os.getloadavg()[0]],
                     }
                 )
+    # exhaustive against center_point, same rule and workload (issue 7)
+    rate = {(r["workload"], r["variant"]): r["cell_updates_per_s"] for r in rows}
+    for r in rows:
+        rule, rasterizer = r["variant"].split("/")
+        if rasterizer == "exhaustive":
+            r["ratio"] = r["cell_updates_per_s"] / rate[(r["workload"], f"{rule}/center_point")]
     return rows
 
 

@@ -285,10 +285,17 @@ def _beam_frame(ox, oy, res, bin_width, x, y, angle, window_start, n, rasterizer
     (``center_point``: a cell the beam leaves before bin 0's centre holds no centre, gets no
     mass, and is free space in front of the surface, as Appendix C's sampling makes it)."""
     qc = bin_width / res
-    uw = window_start / res
+    dx, dy, uw, u_free, t_hi = _beam_window(qc, angle, window_start / res, n, rasterizer)
+    return (x - ox) / res, (y - oy) / res, dx, dy, uw, qc, u_free, t_hi
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _beam_window(qc, angle, uw, n, rasterizer):
+    """The part of :func:`_beam_frame` that is not the origin: ``(dx, dy, uw, u_free,
+    t_hi)``."""
     u_free = uw + FREE_TOL if rasterizer == EXHAUSTIVE else uw + 0.5 * qc + FREE_TOL
     t_hi = uw + n * qc if rasterizer == EXHAUSTIVE else u_free
-    return (x - ox) / res, (y - oy) / res, math.cos(angle), math.sin(angle), uw, qc, u_free, t_hi
+    return math.cos(angle), math.sin(angle), uw, u_free, t_hi
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -331,11 +338,18 @@ def _make_kernels(stamp):
         target = (lo, obs, mode, value, np.float32(lmin), np.float32(lmax), ks[:0], ks[:0],
                   width, height)  # fmt: skip
         total = 0
+        qc = bin_width / res
+        last_x = last_y = last_cx = last_cy = math.nan
         for b in range(angles.shape[0]):
             n = n_bins[b]
-            cx, cy, dx, dy, uw, qc, u_free, t_hi = _beam_frame(
-                ox, oy, res, bin_width, origins[b, 0], origins[b, 1], angles[b],
-                window_start[b], n, rasterizer)  # fmt: skip
+            x, y = origins[b, 0], origins[b, 1]
+            if x != last_x or y != last_y:
+                # the beams of a scan share their origin: divide once per origin
+                last_x, last_y = x, y
+                last_cx, last_cy = (x - ox) / res, (y - oy) / res
+            dx, dy, uw, u_free, t_hi = _beam_window(qc, angles[b], window_start[b] / res, n,
+                                                    rasterizer)  # fmt: skip
+            cx, cy = last_cx, last_cy
             t1, ray, state = ray_start(cx, cy, dx, dy, 0.0, t_hi, width, height)
             inside = state[0] < t1
             if inside:

@@ -187,13 +187,15 @@ def fixed_point_bits(width, height):
 
 
 @njit(cache=True, nogil=True, inline="always")
-def column_count(maj, s_maj, off_maj, c_maj, inv_maj, t_lim, size_maj):
+def column_count(maj, s_maj, off_maj, c_maj, inv_maj, d_maj, t_lim, size_maj):
     """How many columns from ``maj`` on (stepping ``s_maj``, staying in the grid) end at or
     before ``t_lim``. A column's far border lies at ``(maj + off_maj - c_maj) * inv_maj``,
-    the value the Amanatides & Woo walker computes."""
+    the value the Amanatides & Woo walker computes. The estimate from the direction
+    component ``d_maj`` (a column is ``1 / |d_maj|`` long) is only a start: the loops
+    settle the count on those borders, without a division."""
     room = size_maj - maj if s_maj > 0 else maj + 1
     first = (maj + off_maj - c_maj) * inv_maj
-    k = int(max(0.0, min(float(room), (t_lim - first) * abs(1.0 / inv_maj) + 1.0)))
+    k = int(max(0.0, min(float(room), (t_lim - first) * abs(d_maj) + 1.0)))
     while k > 0 and (maj + (k - 1) * s_maj + off_maj - c_maj) * inv_maj > t_lim:
         k -= 1
     while k < room and (maj + k * s_maj + off_maj - c_maj) * inv_maj <= t_lim:
@@ -324,7 +326,8 @@ def free_columns(target, ray, state, n0, bits, t_lim):
     if tm_min - te <= CHORD_EPS:
         # the ray leaves the current row at once: that cell's chord is a point, skip it
         r_in += 1 if d_min > 0.0 else -1
-    k = column_count(maj, s_maj, off, c_maj, inv_maj, t_lim, size_maj)
+    k = column_count(maj, s_maj, off, c_maj, inv_maj, ray[2] if x_major else ray[3], t_lim,
+                     size_maj)  # fmt: skip
     if k == 0:
         return 0, state
     t_first = (maj + off - c_maj) * inv_maj
