@@ -16,6 +16,7 @@ voltages (3.4.2, DRIVING.C):
 
 from __future__ import annotations
 
+import bisect
 import math
 from abc import ABC, abstractmethod
 from typing import Annotated, Literal
@@ -144,6 +145,7 @@ class Polyline:
         self.cum = np.concatenate([[0.0], np.cumsum(self.lengths)])
         self.total_m = float(self.cum[-1])
         # plain-float copies for the per-tick projection (numpy on 2-vectors costs more)
+        self._cum = [float(c) for c in self.cum]
         self._segs = [
             (float(a[0]), float(a[1]), float(d[0]), float(d[1]), float(n))
             for a, d, n in zip(self.points[:-1], self.delta, self.lengths, strict=True)
@@ -151,25 +153,27 @@ class Polyline:
 
     def _segment(self, g: int) -> tuple[int, float]:
         """Segment ``g`` counted along the unrolled path: its index and start arc length."""
-        n = len(self.lengths)
+        n = len(self._segs)
         if not self.loop:
             i = min(max(g, 0), n - 1)
-            return i, float(self.cum[i])
+            return i, self._cum[i]
         lap, i = divmod(g, n)
-        return i, lap * self.total_m + float(self.cum[i])
+        return i, lap * self.total_m + self._cum[i]
 
     def _index(self, s: float) -> int:
         lap, rest = divmod(s, self.total_m) if self.loop else (0.0, s)
-        i = int(np.searchsorted(self.cum, rest, side="right")) - 1
-        return int(lap) * len(self.lengths) + min(max(i, 0), len(self.lengths) - 1)
+        i = bisect.bisect_right(self._cum, rest) - 1
+        n = len(self._segs)
+        return int(lap) * n + min(max(i, 0), n - 1)
 
     def point_at(self, s: float) -> np.ndarray:
         """The point at arc length ``s`` (clamped to the ends of an open path)."""
         if not self.loop:
             s = min(max(s, 0.0), self.total_m)
         i, s0 = self._segment(self._index(s))
-        out: np.ndarray = self.points[i] + (s - s0) / self.lengths[i] * self.delta[i]
-        return out
+        ax, ay, dx, dy, n = self._segs[i]
+        f = (s - s0) / n
+        return np.array((ax + f * dx, ay + f * dy))
 
     def project(self, xy: np.ndarray, s_from: float, s_to: float) -> float:
         """Arc length of the point nearest ``xy`` on the segments covering [s_from, s_to]."""

@@ -236,7 +236,8 @@ class CarLikeVehicle(Vehicle):
         motion = self.drive.motion(h_s)
         kappa = motion.kappa(self.wheelbase_m, STRAIGHT_DEG)
         step = _Step(t0, t0 + self.step_ns, self._now.pose, self._now.wheel_travel_m, motion, kappa)
-        hit = self._contact(step.state(step.t1_ns).pose) if self._contact else None
+        end = step.state(step.t1_ns)
+        hit = self._contact(end.pose) if self._contact else None
         if hit is not None:
             step = replace(step, stop_ns=self._contact_ns(step))
         self._steps.append(step)
@@ -247,7 +248,7 @@ class CarLikeVehicle(Vehicle):
             assert step.stop_ns is not None
             self._stop_at(step.stop_ns, step.state(step.stop_ns), hit)
         else:
-            self._now = step.state(step.t1_ns)
+            self._now = end
 
     def _contact_ns(self, step: _Step) -> int:
         """The last nanosecond of ``step`` at which the footprint is still clear (bisection;
