@@ -27,7 +27,9 @@ topics). Variants:
 
 Figures: ``observations_per_s`` counts encoder observations (two per tick; the bar is
 100,000 of them per second of wall time), ``ticks_per_s`` counts ticks; medians of the
-repetitions.
+repetitions. ``cpu_share``: CPU time over wall time of the repetitions; well below 1, other
+processes had the CPU and the absolute figures are low (the ratio is still fair: both
+paths ran interleaved under the same load).
 
 Run alone: ``.venv/bin/python benchmarks/bench_odometry.py``.
 """
@@ -189,18 +191,24 @@ def _same_track(a: PoseTrack, b: PoseTrack) -> bool:
     )
 
 
-def _medians(fns: list[Callable[[Stream], object]], stream: Stream) -> list[float]:
-    """Median wall seconds of each function, the repetitions of all of them interleaved."""
-    times: list[list[float]] = [[] for _ in fns]
+def _medians(fns: list[Callable[[Stream], object]], stream: Stream) -> list[tuple[float, float]]:
+    """Median wall seconds of each function, the repetitions of all of them interleaved, and
+    the share of that wall time the process had the CPU (below ~0.95: the machine was busy)."""
+    times: list[list[tuple[float, float]]] = [[] for _ in fns]
     for _ in range(REPETITIONS):
         for fn, ts in zip(fns, times, strict=True):
-            t0 = time.perf_counter()
+            w0, c0 = time.perf_counter(), time.process_time()
             fn(stream)
-            ts.append(time.perf_counter() - t0)
-    return [float(np.median(ts)) for ts in times]
+            ts.append((time.perf_counter() - w0, time.process_time() - c0))
+    out = []
+    for ts in times:
+        wall = float(np.median([w for w, _ in ts]))
+        out.append((wall, sum(c for _, c in ts) / sum(w for w, _ in ts)))
+    return out
 
 
-def _row(variant: str, seconds: float, ticks: int, **extra: object) -> dict:
+def _row(variant: str, timing: tuple[float, float], ticks: int, **extra: object) -> dict:
+    seconds, cpu_share = timing
     row = {
         "workload": WORKLOAD,
         "variant": variant,
@@ -211,12 +219,14 @@ def _row(variant: str, seconds: float, ticks: int, **extra: object) -> dict:
         "ticks": ticks,
         "seconds_median": seconds,
         "repetitions": REPETITIONS,
+        "cpu_share": cpu_share,
         **extra,
     }
     print(
         f"{WORKLOAD:<18} {variant:<30} {row['observations_per_s']:>9,.0f} encoder obs/s "
         f"{row['ticks_per_s']:>9,.0f} ticks/s ({row['us_per_tick']:.2f} us per tick)"
         + (f"  ratio {extra['ratio']:.2f}" if "ratio" in extra else "")
+        + (f"  [busy machine: cpu share {cpu_share:.2f}]" if cpu_share < 0.95 else "")
     )
     return row
 
@@ -229,23 +239,23 @@ def run() -> list[dict]:
         raise AssertionError("the odometry did not post one pose per wheel sample")
     if not _same_track(_feed_current(warm), _feed_baseline(warm)):
         raise AssertionError("the current and the baseline feed paths disagree")
-    new_s, old_s = _medians([_feed_current, _feed_baseline], stream)
+    new, old = _medians([_feed_current, _feed_baseline], stream)
     n = len(stream)
     rows = [
         _row(
             "feed path",
-            new_s,
+            new,
             n,
-            ratio=old_s / new_s,
+            ratio=old[0] / new[0],
             bar_observations_per_s=BAR_OBS_PER_S,
-            meets_bar=n * OBS_PER_TICK / new_s >= BAR_OBS_PER_S,
+            meets_bar=n * OBS_PER_TICK / new[0] >= BAR_OBS_PER_S,
         ),
-        _row("feed path, baseline 02609a1", old_s, n),
+        _row("feed path, baseline 02609a1", old, n),
     ]
     pieces = [("consume only", _consume), ("blackboard only", _board_only)]
     pieces.append(("pose_track only", _track_only))
-    for (variant, _), seconds in zip(pieces, _medians([f for _, f in pieces], stream), strict=True):
-        rows.append(_row(variant, seconds, n))
+    for (variant, _), timing in zip(pieces, _medians([f for _, f in pieces], stream), strict=True):
+        rows.append(_row(variant, timing, n))
     return rows
 
 

@@ -204,7 +204,9 @@ class Blackboard:
         else:
             key = (source, stamp)
             keys = t.keys
-            seen = keys.get(key)
+            newest = t.newest_ns
+            # a stamp newer than any this topic accepted cannot repeat a key: skip the lookup
+            seen = None if stamp > newest else keys.get(key)
             if seen is not None and (seen < 0 or seen >= t.released - self.dedup_window):
                 reason = DropReason.DUPLICATE
             elif stamp < self._floor:
@@ -212,7 +214,7 @@ class Blackboard:
             elif t.accepted - t.released >= self.max_buffer:
                 reason = DropReason.OVERFLOW
             else:
-                if stamp < t.newest_ns:
+                if stamp < newest:
                     self.reordered += 1
                 else:
                     t.newest_ns = stamp

@@ -17,7 +17,10 @@ Policy:
   only its stamp (plus that tolerance) is covered.
 
 Storage is Python lists used as a sliding window (amortised O(1) ``add``); lookups are binary
-searches (``bisect``), O(log n); ``at_many`` is vectorised over arrays built from them.
+searches (``bisect``), O(log n), except between the two newest samples (where a view's stamp
+usually is), which is checked first; ``at_many`` is vectorised over arrays built from the
+samples the query spans. The per-sample work on 3x3 covariances (finiteness, interpolation)
+is compiled (:mod:`framework.kernels._pose_track`).
 """
 
 from __future__ import annotations
