@@ -4,6 +4,7 @@ subcommands plugins add (``emulate``, ``calibrate``)."""
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -38,6 +39,11 @@ def cmd_validate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _raise_interrupt(signum: int, frame: object) -> None:
+    """SIGTERM handled as SIGINT: the run stops and the recording is flushed and closed."""
+    raise KeyboardInterrupt
+
+
 def _paths(args: argparse.Namespace) -> PathPolicy:
     """The path policy of ``args.pipeline`` (confined unless ``--allow-outside-paths``)."""
     return PathPolicy.for_config(Path(args.pipeline), confine=not args.allow_outside_paths)
@@ -63,9 +69,18 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(f"{args.pipeline}: {exc}", file=sys.stderr)
         return 2
     recorder = Recorder(f"gridfuse-{config.name}", path=rrd, spawn=args.spawn)
+    previous = signal.signal(signal.SIGTERM, _raise_interrupt)
     try:
         summary = run_pipeline(asm, recorder, progress=sys.stderr)
+    except KeyboardInterrupt:
+        recorder.close()  # flushes: the file is complete up to the interruption
+        done = "" if rrd is None else f"; recording {rrd} closed"
+        if recorder.write_error:
+            done += f" ({recorder.write_error})"
+        print(f"\ngridfuse run: interrupted{done}", file=sys.stderr)
+        return 130
     finally:
+        signal.signal(signal.SIGTERM, previous)
         recorder.close()
     print(summary.format())
     if rrd is not None:

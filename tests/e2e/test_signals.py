@@ -1,0 +1,66 @@
+"""SIGINT and SIGTERM stop ``gridfuse run`` cleanly: the recording is flushed, closed (its
+footer written) and readable up to the interruption (issue 8, item 5)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+
+from framework.recording_readback import entity_paths, footer_error, timeline_values
+from tests.conftest import PIPELINES, ROOT
+
+
+def _long_room(tmp: Path) -> Path:
+    doc = yaml.safe_load((PIPELINES / "room.yaml").read_text())
+    doc["world"] = str(PIPELINES / "worlds" / "room.yaml")
+    doc["run"]["duration_s"] = 3600.0  # far longer than the test waits
+    doc["sensors"][3]["backend"] = "sim"
+    path = tmp / "long_room.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    return path
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_a_signal_closes_the_recording_cleanly(tmp_path: Path, sig: int):
+    rrd = tmp_path / "run.rrd"
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(ROOT / ".numba_cache")}
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "framework.cli",
+            "run",
+            str(_long_room(tmp_path)),
+            "--rrd",
+            str(rrd),
+        ],
+        cwd=ROOT,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        deadline = time.monotonic() + 120.0
+        while not (rrd.exists() and rrd.stat().st_size > 200_000):
+            assert proc.poll() is None, proc.communicate()
+            assert time.monotonic() < deadline, "the run wrote nothing"
+            time.sleep(0.2)
+        proc.send_signal(sig)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, err
+    assert "interrupted; recording" in err and "closed" in err
+    assert footer_error(rrd) is None  # complete: rerun's footer is there
+    assert "/world/maps/global" in entity_paths(rrd)
+    stamps = timeline_values(rrd, "world/vehicle")
+    assert len(stamps) > 10 and max(stamps) > 1_000_000_000  # over a simulated second kept
