@@ -193,6 +193,9 @@ def run() -> list[dict]:
             row["octomap"] = "skipped: octomap-python not installed"
             rows.append(row)
     times = startup()
+    print("kernel start-up, fresh interpreter, all 4 variants: " + "; ".join(
+        f"{label}: import {d['import_s']:.2f} s + kernels {d['kernels_s']:.2f} s"
+        for label, d in times.items()))  # fmt: skip
     rows.append(
         {
             "workload": "kernel start-up (fresh interpreter, all 4 variants)",
