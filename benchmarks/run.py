@@ -24,6 +24,7 @@ BENCHMARKS = [
     "bench_odometry",
     "bench_room",
     "bench_config",
+    "bench_vision",
 ]
 
 

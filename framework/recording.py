@@ -481,6 +481,15 @@ class Recorder:
         lvl = _LEVELS.get(level.lower(), level.upper())
         self._log(EVENTS, rr.TextLog(text, level=lvl))
 
+    # -- for plugins that log their own entities (issue 6: vision snapshots) ---------------
+
+    @property
+    def stream(self) -> rr.RecordingStream | None:
+        """The rerun stream (None when disabled), for plugins that log entities of their own.
+        Log with ``send_columns`` and explicit time columns: a ``set_time`` on the stream
+        would move the time this recorder's next rows go out at."""
+        return self._rec
+
     # -- viewer layout and lifetime ----------------------------------------------------------
 
     def send_blueprint(self, map_names: Sequence[str] = ()) -> None:

@@ -290,6 +290,9 @@ class Runner:
             mount = s.mounting()
             if mount is not None:
                 self.rec.log_sensor_mounting(s.name, *mount)
+            bind = getattr(s, "bind_recorder", None)  # sensors that log their own data (vision)
+            if bind is not None:
+                bind(self.rec)
         self.rec.send_blueprint(map_names=tuple(self.asm.fusion.maps()))
         cfg = self.asm.config
         self.rec.log_text(
