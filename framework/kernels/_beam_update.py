@@ -316,7 +316,9 @@ def _split_scratch(fs, ks, max_bins):
 def _make_kernels(stamp):
     """Build the batch kernels; ``stamp`` only enters their cache key (see above)."""
 
-    @njit(cache=True, nogil=True, _nrt=False)
+    # error_model="numpy": no zero-division branch per division; every divisor is checked
+    # non-zero before the call (resolution > 0, 1 - p with p clipped below 1, s >= 1e-4)
+    @njit(cache=True, nogil=True, _nrt=False, error_model="numpy")
     def apply_beams_kernel(log_odds, observed, origins, angles, window_start, masses, n_bins,
                            ox, oy, res, bin_width, free_value, pmin, pmax, lmin, lmax,
                            rasterizer, rule, fs, ks):  # fmt: skip
