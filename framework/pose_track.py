@@ -40,6 +40,7 @@ from framework.observations import make_pose
 _F64 = np.dtype(np.float64)
 _PI = math.pi
 _TAU = 2.0 * math.pi  # wrap_angle's 2 pi, the same float
+_OUT_BLOCK = 256  # interpolated covariances per preallocated (n, 3, 3) block
 
 
 class PoseUnavailable(LookupError):
@@ -92,6 +93,8 @@ class PoseTrack:
         self._lo = 0
         self._last: int | None = None
         self._memo: tuple[int, tuple[int, int, float]] | None = None
+        self._out = np.empty((_OUT_BLOCK, 3, 3))  # interpolated covariances, one slot each
+        self._n_out = 0
 
     # -- adding ---------------------------------------------------------------------------
 
@@ -168,15 +171,16 @@ class PoseTrack:
         if memo is not None and memo[0] == stamp:
             return memo[1]
         t, lo = self._t, self._lo
-        hi, h = len(t), self.max_extrapolation_ns
-        if hi == lo or not t[lo] - h <= stamp <= t[-1] + h:
-            raise PoseUnavailable(stamp, self.interval, h)
+        hi = len(t)
         if hi - lo > 1:
             ta, tb = t[-2], t[-1]
             if ta < stamp < tb:  # between the two newest poses: the common case, no search
                 loc = (hi - 2, hi - 1, (stamp - ta) / (tb - ta))
                 self._memo = (stamp, loc)
                 return loc
+        h = self.max_extrapolation_ns
+        if hi == lo or not t[lo] - h <= stamp <= t[-1] + h:
+            raise PoseUnavailable(stamp, self.interval, h)
         k = bisect_left(t, stamp, lo, hi)
         if k < hi and t[k] == stamp:
             loc = (k, k, 0.0)
@@ -209,14 +213,19 @@ class PoseTrack:
     def covariance_at(self, stamp_ns: int) -> np.ndarray | None:
         """The 3x3 covariance at ``stamp_ns``, linearly interpolated; None if a sample has none.
 
-        A new array each call: ``(1 - w) ca + w cb`` between the bracketing samples."""
+        A new array each call (interpolated ones are views of preallocated blocks, each
+        handed out once): ``(1 - w) ca + w cb`` between the bracketing samples."""
         a, b, w = self._locate(stamp_ns)
         ca, cb = self._cov[a], self._cov[b]
         if ca is None or cb is None:
             return None
         if a == b:
             return ca.copy()
-        out = np.empty((3, 3))
+        i = self._n_out
+        if i == _OUT_BLOCK:
+            self._out, i = np.empty((_OUT_BLOCK, 3, 3)), 0
+        self._n_out = i + 1
+        out = self._out[i]
         lerp_3x3(ca, cb, w, out)
         return out
 
