@@ -16,6 +16,7 @@ Both read the same rig (``rig:``, a YAML file relative to the pipeline; null: th
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
@@ -70,7 +71,7 @@ class StructuredLightCameraSensor(LogicalSensor):
         super().__init__(config, context)
         if context.world is None:
             raise ValueError(f"sensor {config.name!r}: backend 'sim' needs a 'world'")
-        self.camera, self.projector = load_rig(config.rig, context.config_dir).build()
+        self.camera, self.projector = load_rig(_rig_path(config, context)).build()
         self.renderer = StructuredLightRenderer(
             context.world, self.camera, self.projector, config.lighting.build()
         )
@@ -131,7 +132,7 @@ class StructuredLightRangeSensor(LogicalSensor):
 
     def __init__(self, config: StructuredLightRangeConfig, context: Any) -> None:
         super().__init__(config, context)
-        self.camera, self.projector = load_rig(config.rig, context.config_dir).build()
+        self.camera, self.projector = load_rig(_rig_path(config, context)).build()
         rig = load_rig(config.rig, context.config_dir)
         self.triangulator = Triangulator(
             self.camera, self.projector, rig.min_range_m, config.max_range_m, config.floor_z_m
@@ -241,3 +242,8 @@ def _duplicates(columns: np.ndarray, plane: np.ndarray, ok: np.ndarray) -> np.nd
     key = np.where(ok, np.rint(columns).astype(np.int64) * 64 + plane, -1)
     _, inverse, counts = np.unique(key, return_inverse=True, return_counts=True)
     return ok & (counts[inverse] > 1)
+
+
+def _rig_path(config: Any, context: Any) -> Path | None:
+    """The rig file of ``config.rig``, resolved and confined by the run's path policy."""
+    return None if config.rig is None else context.resolve_path(config.rig, "rig")
