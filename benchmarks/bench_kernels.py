@@ -68,18 +68,21 @@ def one_batch(scans: list[BeamBatch]) -> BeamBatch:
     )
 
 
-def _time(batches: list[BeamBatch], rasterizer: str, rule: str) -> tuple[float, float, int]:
+def _time(batches: list[BeamBatch], rasterizer: str, rule: str) -> tuple[float, float, float, int]:
+    """``(median wall s, best wall s, median CPU s of this thread, cell updates)``: the CPU
+    time leaves out the time the thread waited for a core on a shared machine."""
     grid = OccupancyGrid(GEOMETRY)
     apply_beams(grid, batches[0], rasterizer=rasterizer, rule=rule)  # compile or load cache
-    times, updates = [], 0
+    times, cpu, updates = [], [], 0
     for _ in range(REPETITIONS):
         grid.reset()
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         updates = 0
         for batch in batches:
             updates += apply_beams(grid, batch, rasterizer=rasterizer, rule=rule)
         times.append(time.perf_counter() - t0)
-    return float(np.median(times)), float(np.min(times)), updates
+        cpu.append(time.thread_time() - c0)
+    return float(np.median(times)), float(np.min(times)), float(np.median(cpu)), updates
 
 
 def run() -> list[dict]:
@@ -97,7 +100,7 @@ def run() -> list[dict]:
         for rule in UPDATE_RULES:
             for rasterizer in RASTERIZERS:
                 load = os.getloadavg()[0]
-                seconds, best, updates = _time(batches, rasterizer, rule)
+                seconds, best, cpu, updates = _time(batches, rasterizer, rule)
                 rows.append(
                     {
                         "workload": name,
@@ -106,6 +109,8 @@ def run() -> list[dict]:
                         "cell_updates_per_s": updates / seconds,
                         # the machine is shared: the fastest repetition shows the kernel
                         "cell_updates_per_s_best": updates / best,
+                        # per second of this thread's CPU time: robust to other load
+                        "cpu_cell_updates_per_s": updates / cpu,
                         "cell_updates": updates,
                         "seconds_median": seconds,
                         "repetitions": REPETITIONS,
