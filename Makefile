@@ -4,6 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP_DEMO := $(VENV)/.installed-demo
 STAMP_TEST := $(VENV)/.installed-test
+STAMP_BENCH := $(VENV)/.installed-bench
 export NUMBA_CACHE_DIR ?= $(CURDIR)/.numba_cache
 
 .PHONY: demo test bench lint clean
@@ -20,6 +21,11 @@ $(STAMP_TEST): pyproject.toml | $(PY)
 	$(PY) -m pip install -q -e '.[test]'
 	touch $@ $(STAMP_DEMO)
 
+# the bench extra (OctoMap, the peer of bench_octomap); bench_octomap says so if it is absent
+$(STAMP_BENCH): pyproject.toml | $(PY)
+	$(PY) -m pip install -q -e '.[bench]' || $(PY) -m pip install -q -e .
+	touch $@ $(STAMP_DEMO)
+
 demo: $(STAMP_DEMO)
 	$(VENV)/bin/gridfuse run pipelines/cylinder.yaml --png runs/png --overwrite
 
@@ -27,7 +33,7 @@ test: $(STAMP_TEST)
 	$(VENV)/bin/ruff check framework plugins tests benchmarks
 	$(PY) -m pytest -q
 
-bench: $(STAMP_DEMO)
+bench: $(STAMP_BENCH)
 	$(PY) benchmarks/run.py
 
 clean:
