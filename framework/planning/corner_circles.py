@@ -95,57 +95,59 @@ def corner_candidates(
     return out
 
 
+def _options(cands: list[list[TurnCircle]], i: int, skip: int) -> list[tuple[int, int]]:
+    """What may follow level ``i``: levels ``i+1 .. i+skip`` (farthest first), turning
+    circles before sharp points, so the search prefers fewer and rounder corners."""
+    n = len(cands)
+    js = range(min(n - 1, i + skip), i, -1)
+    round_ = [(j, c) for j in js for c in range(len(cands[j])) if cands[j][c].radius_m > 0]
+    return round_ + [(j, c) for j in js for c in range(len(cands[j])) if cands[j][c].radius_m == 0]
+
+
 def chain_circles(
     points: np.ndarray,
     radii: list[float],
     step_m: float,
     blocked: Callable[[np.ndarray], bool],
+    skip: int = 6,
 ) -> tuple[np.ndarray, list[int], float]:
-    """Waypoints through the polyline ``points`` ``(n, 2)`` (module doc). Returns the
-    waypoints, the indices of the corners left sharp, and the smallest radius used."""
+    """Waypoints through the polyline ``points`` ``(n, 2)`` (module doc); the chain may
+    leave out up to ``skip - 1`` consecutive corners when what replaces them is not
+    blocked. Returns the waypoints, the indices of the corners kept sharp, and the smallest
+    radius used. Falls back to ``points`` (every corner sharp) after ``MAX_TRIES``."""
     n = len(points)
-    ends = [TurnCircle(points[0], 0.0, 1.0), TurnCircle(points[-1], 0.0, 1.0)]
-    cands: list[list[TurnCircle]] = [[ends[0]]]
+    cands: list[list[TurnCircle]] = [[TurnCircle(points[0], 0.0, 1.0)]]
     for i in range(1, n - 1):
         u_in = points[i] - points[i - 1]
         u_out = points[i + 1] - points[i]
         u_in, u_out = u_in / np.linalg.norm(u_in), u_out / np.linalg.norm(u_out)
         cands.append(corner_candidates(points[i], u_in, u_out, radii))
-    cands.append([ends[1]])
-    # state per level: chosen circle, its entry point, the pieces so far
-    choice = [0] * n
-    entry: list[np.ndarray] = [points[0]] * n
-    pieces: list[np.ndarray] = [points[:1]] * n
-    level, tries = 1, 0
-    while 0 < level < n:
+    cands.append([TurnCircle(points[-1], 0.0, 1.0)])
+    # a frame: (level, candidate, entry point, its options, next option, piece into it)
+    stack = [[0, 0, points[0], _options(cands, 0, skip), 0, points[:1]]]
+    tries = 0
+    while stack and stack[-1][0] != n - 1 and tries < MAX_TRIES:
+        frame = stack[-1]
+        level, cand, entry, opts, k = frame[:5]
+        if k >= len(opts):
+            stack.pop()
+            continue
+        frame[4] = k + 1
         tries += 1
-        if tries > MAX_TRIES:
-            break
-        prev = cands[level - 1][choice[level - 1]]
-        ok = False
-        while choice[level] < len(cands[level]):
-            circ = cands[level][choice[level]]
-            t = tangent(prev, circ)
-            if t is not None:
-                arc = arc_points(prev, entry[level - 1], t[0], step_m)
-                if arc is not None:
-                    piece = np.vstack([arc, t[1:]])
-                    if not blocked(piece):
-                        entry[level], pieces[level] = t[1], piece
-                        ok = True
-                        break
-            choice[level] += 1
-        if ok:
-            level += 1
-            if level < n:
-                choice[level] = 0
-        else:
-            level -= 1
-            if level > 0:
-                choice[level] += 1
-    if level < n:  # no chain found: every corner sharp (the polyline itself)
+        j, c = opts[k]
+        prev, circ = cands[level][cand], cands[j][c]
+        t = tangent(prev, circ)
+        if t is None:
+            continue
+        arc = arc_points(prev, entry, t[0], step_m)
+        if arc is None:
+            continue
+        piece = np.vstack([arc, t[1:]])
+        if not blocked(piece):
+            stack.append([j, c, t[1], _options(cands, j, skip), 0, piece])
+    if not stack or stack[-1][0] != n - 1:
         return points.copy(), list(range(1, n - 1)), math.inf
-    chosen = [cands[i][choice[i]] for i in range(n)]
-    sharp = [i for i in range(1, n - 1) if chosen[i].radius_m == 0.0]
-    used = min((c.radius_m for c in chosen if c.radius_m > 0.0), default=math.inf)
-    return np.vstack(pieces[1:]), sharp, used
+    chosen = [(f[0], cands[f[0]][f[1]]) for f in stack[1:-1]]
+    sharp = [i for i, circ in chosen if circ.radius_m == 0.0]
+    used = min((circ.radius_m for _, circ in chosen if circ.radius_m > 0.0), default=math.inf)
+    return np.vstack([f[5] for f in stack]), sharp, used

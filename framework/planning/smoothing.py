@@ -6,17 +6,17 @@ Two stages, both on the cost map the path was planned on:
    polyline reachable by a straight segment that touches no forbidden cell and costs no more
    than the part of the polyline it replaces (:func:`~framework.planning._kernels.
    shortcut_kernel`). So the shortcut path costs at most the optimal cell path.
-2. **Filleting** each corner with a circular arc tangent to both of its segments, of the
-   preferred radius or, failing that, of ``R_min``; the tangent length ``R tan(phi / 2)``
-   (``phi`` the corner's deflection) may use half of a segment shared with another corner
-   and all of one ending at the start or the goal, so arcs never overlap. The arc is
-   sampled with chords of at most ``arc_step_m`` and kept only if no chord touches a
-   forbidden cell; otherwise the corner stays sharp and is reported.
+2. **Rounding the corners** (:mod:`framework.planning.corner_circles`): each corner becomes
+   a turning circle of the preferred radius or ``R_min`` (a fillet cutting it inwards, a
+   circle through it swinging outwards, or between), joined to its neighbours by common
+   tangents; up to five consecutive corners may be left out, and a corner may stay sharp,
+   whichever first gives pieces that touch no forbidden cell (depth first, bounded). Arcs
+   are sampled with chords of at most ``arc_step_m``; corners left sharp are reported.
 
 What is guaranteed: no segment of the waypoint polyline touches a forbidden cell (checked
 segment by segment on return). When no corner is reported sharp, the waypoints lie on a
-tangent-continuous curve of straight lines and arcs of radius >= ``R_min`` (the vertices
-of the arcs are on the arcs), and the curvature of the circle through any three consecutive
+tangent-continuous curve of straight lines and arcs of radius >= ``R_min`` (the points
+sampled on an arc lie on it), and the curvature of the circle through any three consecutive
 waypoints is at most ``1 / R_min``. Not guaranteed: the cost of the arcs (they may cross
 dearer cells than the corner they cut), the heading at the start (the vehicle's current
 heading is not an input), and that a corner can be filleted at all: a sharp corner is
