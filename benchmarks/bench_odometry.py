@@ -187,7 +187,10 @@ def _same_track(a: PoseTrack, b: PoseTrack) -> bool:
     return (
         a._t == b._t
         and a._p == b._p
-        and all(np.array_equal(x, y) for x, y in zip(a._cov, b._cov, strict=True))
+        and all(
+            x is y is None or (x is not None and y is not None and np.array_equal(x, y))
+            for x, y in zip(a._cov, b._cov, strict=True)
+        )
     )
 
 
