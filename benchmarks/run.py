@@ -25,6 +25,7 @@ BENCHMARKS = [
     "bench_room",
     "bench_config",
     "bench_vision",
+    "bench_planner",
 ]
 
 

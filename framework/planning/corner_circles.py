@@ -24,7 +24,9 @@ import numpy as np
 
 MAX_EXTRA_SWEEP_RAD = 0.5 * math.pi
 """An arc may turn at most this much more than its corner's deflection (no loops)."""
-MAX_TRIES = 2000
+TRIES_PER_CORNER = 20
+"""Search budget: this many tried pieces per corner (plus 100) before the polyline is split
+in two at its middle corner, which then stays sharp, and each half is chained alone."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -114,8 +116,28 @@ def chain_circles(
     """Waypoints through the polyline ``points`` ``(n, 2)`` (module doc); the chain may
     leave out up to ``skip - 1`` consecutive corners when what replaces them is not
     blocked. Returns the waypoints, the indices of the corners kept sharp, and the smallest
-    radius used. Falls back to ``points`` (every corner sharp) after ``MAX_TRIES``."""
+    radius used. When the budget runs out, see :data:`TRIES_PER_CORNER`."""
     n = len(points)
+    found = _chain(points, radii, step_m, blocked, skip)
+    if found is not None or n <= 3:
+        return found if found is not None else (points.copy(), list(range(1, n - 1)), math.inf)
+    m = n // 2
+    a_pts, a_sharp, a_r = chain_circles(points[: m + 1], radii, step_m, blocked, skip)
+    b_pts, b_sharp, b_r = chain_circles(points[m:], radii, step_m, blocked, skip)
+    sharp = a_sharp + [m] + [m + i for i in b_sharp]
+    return np.vstack([a_pts, b_pts[1:]]), sharp, min(a_r, b_r)
+
+
+def _chain(
+    points: np.ndarray,
+    radii: list[float],
+    step_m: float,
+    blocked: Callable[[np.ndarray], bool],
+    skip: int,
+) -> tuple[np.ndarray, list[int], float] | None:
+    """The depth-first search of :func:`chain_circles`; None when out of budget."""
+    n = len(points)
+    budget = TRIES_PER_CORNER * n + 100
     cands: list[list[TurnCircle]] = [[TurnCircle(points[0], 0.0, 1.0)]]
     for i in range(1, n - 1):
         u_in = points[i] - points[i - 1]
@@ -126,7 +148,7 @@ def chain_circles(
     # a frame: (level, candidate, entry point, its options, next option, piece into it)
     stack = [[0, 0, points[0], _options(cands, 0, skip), 0, points[:1]]]
     tries = 0
-    while stack and stack[-1][0] != n - 1 and tries < MAX_TRIES:
+    while stack and stack[-1][0] != n - 1 and tries < budget:
         frame = stack[-1]
         level, cand, entry, opts, k = frame[:5]
         if k >= len(opts):
@@ -146,7 +168,7 @@ def chain_circles(
         if not blocked(piece):
             stack.append([j, c, t[1], _options(cands, j, skip), 0, piece])
     if not stack or stack[-1][0] != n - 1:
-        return points.copy(), list(range(1, n - 1)), math.inf
+        return None
     chosen = [(f[0], cands[f[0]][f[1]]) for f in stack[1:-1]]
     sharp = [i for i, circ in chosen if circ.radius_m == 0.0]
     used = min((circ.radius_m for _, circ in chosen if circ.radius_m > 0.0), default=math.inf)
