@@ -108,3 +108,13 @@ def test_a_corner_with_no_room_for_the_circle_is_reported_sharp() -> None:
     assert len(result.smoothed.sharp_corners_m) >= 1
     assert not math.isinf(result.smoothed.cost_m)
     assert_crosses_no_forbidden_cell(cm, result.waypoints_m)
+
+
+def test_out_of_budget_chain_splits_and_stays_valid(monkeypatch) -> None:
+    from framework.planning import corner_circles
+
+    monkeypatch.setattr(corner_circles, "TRIES_PER_CORNER", 0)
+    monkeypatch.setattr(corner_circles, "_chain", lambda pts, *a: None)  # always "out of budget"
+    pts = np.array([[0.0, 0.0], [3.0, 0.0], [3.0, 3.0], [6.0, 3.0], [6.0, 6.0]])
+    way, sharp, used = corner_circles.chain_circles(pts, [R_MIN], 0.1, lambda p: False)
+    assert sharp == [1, 2, 3] and np.array_equal(way, pts) and math.isinf(used)
