@@ -108,8 +108,8 @@ def plan_path(
         if problem is not None:
             return problem
     geo = cost_map.geometry
-    s = tuple(int(v) for v in geo.world_to_cell(start)[0])
-    t = tuple(int(v) for v in geo.world_to_cell(goal)[0])
+    (sx, sy), (tx, ty) = geo.world_to_cell(start)[0], geo.world_to_cell(goal)[0]
+    s, t = (int(sx), int(sy)), (int(tx), int(ty))
     found = search_cells(cost_map, s, t)
     if not found.found:
         return PlanResult(
