@@ -7,9 +7,10 @@
   them and posts the ranges on ``range`` (one beam per stripe pixel kept, from the camera's
   (x, y) on the vehicle at the pixel's bearing), declaring the triangulation model.
   Dropped stripe pixels are counted in the run's drops by reason (unit: stripe pixels):
-  ``short_segment``, ``thick`` (spurious blobs), ``no_light_plane``, ``ambiguous_plane``,
-  ``floor``, ``beyond_max_range``, ``duplicate_in_column``. It also consumes ``pose`` to
-  find the vehicle pose at each image's stamp, and logs the images as snapshots.
+  ``short_segment``, ``thick``, ``local_bump`` (spurious blobs), ``no_light_plane``,
+  ``ambiguous_plane``, ``floor``, ``beyond_max_range``, ``duplicate_in_column``. It also
+  consumes ``pose`` to find the vehicle pose at each image's stamp, and logs the images as
+  snapshots.
 
 Both read the same rig (``rig:``, a YAML file relative to the pipeline; null: the default).
 """
@@ -95,6 +96,15 @@ class DetectorConfig(BaseModel):
     min_segment_px: int = Field(12, ge=1, description="Shortest stripe segment, columns.")
     max_fwhm_px: int = Field(4, ge=1, description="Widest stripe across (FWHM), pixels.")
     column_step_px: int = Field(4, ge=1, description="Keep one image column in this many.")
+    support_run_px: int = Field(
+        15, ge=1, description="Columns a stripe runs on continuously (blob rejection), px."
+    )
+    support_rows_px: int = Field(
+        3, ge=0, description="Rows a stripe may drift up or down over that run, px."
+    )
+    min_support: float = Field(
+        0.7, ge=0, le=1, description="Least share of a peak's height carried by the run."
+    )
 
     def build(self) -> StripeDetector:
         return StripeDetector(**self.model_dump())

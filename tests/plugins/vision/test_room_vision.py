@@ -51,8 +51,9 @@ def test_recording_holds_image_pinhole_pose_and_ranges(plugins, tmp_path) -> Non
     hits = component_rows(rrd, "world/sensors/vision/hits", "Points2D:positions")
     assert len(hits) == 3 and all(len(v) > 10 for _, v in hits)
     by_reason = summary.as_dict()["drops"]["by_source"]["vision"]
-    assert set(by_reason) <= {"short_segment", "thick", "no_light_plane", "ambiguous_plane",
-                              "floor", "beyond_max_range", "duplicate_in_column"}  # fmt: skip
+    assert set(by_reason) <= {"short_segment", "thick", "local_bump", "no_light_plane",
+                              "ambiguous_plane", "floor", "beyond_max_range",
+                              "duplicate_in_column"}  # fmt: skip
     assert by_reason.get("short_segment", 0) > 0  # noise specks, counted
 
 

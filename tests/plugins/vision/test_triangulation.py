@@ -56,17 +56,12 @@ def test_ranges_within_the_model_sigma_of_the_truth(room_world, rig, frames) -> 
     assert within.mean() >= 0.95
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="issue 6 must-show not met yet: blobs of 1.7-2.5 px sigma on or next to a stripe "
-    "pass the width and length tests (about 130 points leak from 320 blobs, 93 % within sigma)",
-)
 def test_spurious_blobs_are_rejected(room_world, rig, frames) -> None:
     rng = np.random.default_rng(60)
     det = StripeDetector()
     cam, proj = rig
     tri = Triangulator(cam, proj, max_range_m=5.0)
-    dirty, kept_near, rejected = [], 0, {"short_segment": 0, "thick": 0}
+    dirty, kept_near, rejected = [], 0, {"short_segment": 0, "thick": 0, "local_bump": 0}
     for img in frames:
         bad, centres = add_blobs(img, rng, 40)
         dirty.append(bad)
@@ -81,9 +76,47 @@ def test_spurious_blobs_are_rejected(room_world, rig, frames) -> None:
     err, _, sig = _errors(room_world, rig, dirty, POSES)
     print(f"\nblobs: rejected {rejected}, kept near a blob centre {kept_near}; "
           f"{100 * (np.abs(err) <= sig).mean():.2f} % within sigma")  # fmt: skip
-    assert rejected["thick"] > 0 and rejected["short_segment"] > 0
+    assert all(n > 0 for n in rejected.values())  # every test rejects some, counted
     assert kept_near <= 0.02 * 40 * len(frames)  # at most 2 % of the blobs leak a point
     assert (np.abs(err) <= sig).mean() >= 0.95
+
+
+def _stripe_image(slope_px_per_col: float = 0.0, cols: slice = slice(None)) -> np.ndarray:
+    """A 120 x 200 top-hat-like frame: one Gaussian stripe (sigma 1.3 px, 40 grey levels)
+    along row 60 + slope * column over ``cols``, seeded noise of 2 grey levels."""
+    v = np.arange(120.0)[:, None]
+    centre = 60.0 + slope_px_per_col * np.arange(200.0)[None, :]
+    img = 40.0 * np.exp(-((v - centre) ** 2) / (2 * 1.3**2))
+    mask = np.zeros(200, bool)
+    mask[cols] = True
+    img[:, ~mask] = 0.0
+    return img + 2.0 * np.random.default_rng(3).standard_normal(img.shape)
+
+
+def _blob(img: np.ndarray, u: float, v: float, sigma: float, peak: float = 200.0) -> np.ndarray:
+    yy, xx = np.mgrid[0 : img.shape[0], 0 : img.shape[1]]
+    return img + peak * np.exp(-((xx - u) ** 2 + (yy - v) ** 2) / (2 * sigma**2))
+
+
+@pytest.mark.parametrize("slope", [0.0, 0.2, -0.2])
+def test_a_stripe_is_carried_to_its_ends_and_a_blob_on_it_is_a_local_bump(slope) -> None:
+    det = StripeDetector()
+    clean = det.detect(_stripe_image(slope, slice(40, 160)))
+    assert clean.rejected["local_bump"] == 0
+    assert set(clean.pixels[:, 0].astype(int)) == set(range(40, 160))  # ends included
+    dirty = det.detect(_blob(_stripe_image(slope, slice(40, 160)), 100.0, 60 + slope * 100, 1.8))
+    assert dirty.rejected["local_bump"] > 0
+    u = dirty.pixels[:, 0]
+    assert not np.any(np.abs(u - 100.0) < 3.5)  # the blob's columns are dropped, not shifted
+    assert np.sum((u >= 40) & (u < 160)) >= 120 - 12  # the rest of the stripe is kept
+
+
+def test_a_blob_away_from_any_stripe_is_not_carried() -> None:
+    img = _blob(_stripe_image(0.0, slice(0, 0)), 100.0, 30.0, 1.5)  # noise and one blob
+    det = StripeDetector(min_segment_px=1)  # let it through the length test
+    d = det.detect(img)
+    assert len(d.pixels) == 0 or np.all(np.hypot(d.pixels[:, 0] - 100, d.pixels[:, 1] - 30) > 6)
+    assert d.rejected["local_bump"] > 0
 
 
 def test_numba_shading_equals_the_numpy_reference(room_world, rig) -> None:
