@@ -53,6 +53,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     from framework.assembly import AssemblyError, assemble
     from framework.outputs import write_pngs
     from framework.recording import Recorder
+    from framework.recording_checkpoints import parts_dir
     from framework.runner import run_pipeline
 
     plugins: Plugins = args.plugins
@@ -60,15 +61,22 @@ def cmd_run(args: argparse.Namespace) -> int:
     if config is None:
         return 2
     rrd = None if args.no_record else Path(args.rrd or Path("runs") / f"{config.name}.rrd")
-    if rrd is not None and rrd.exists() and not args.overwrite:
-        print(f"{rrd}: exists; pass --overwrite to replace it (or --rrd PATH)", file=sys.stderr)
-        return 2
+    if rrd is not None and not args.overwrite:
+        for existing in (rrd, parts_dir(rrd)):
+            if existing.exists():
+                print(f"{existing}: exists; pass --overwrite to replace it", file=sys.stderr)
+                return 2
     try:
         asm = assemble(config, plugins.registry, Path(args.pipeline), paths=_paths(args))
     except (AssemblyError, OSError, ValueError) as exc:
         print(f"{args.pipeline}: {exc}", file=sys.stderr)
         return 2
-    recorder = Recorder(f"gridfuse-{config.name}", path=rrd, spawn=args.spawn)
+    recorder = Recorder(
+        f"gridfuse-{config.name}",
+        path=rrd,
+        spawn=args.spawn,
+        checkpoint_s=config.recording.checkpoint_every_s,
+    )
     previous = signal.signal(signal.SIGTERM, _raise_interrupt)
     try:
         summary = run_pipeline(asm, recorder, progress=sys.stderr)

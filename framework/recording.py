@@ -29,6 +29,7 @@ from framework.geometry import Pose2D
 from framework.grid import GridGeometry, OccupancyGrid, probability_from_log_odds
 from framework.objects import MapObject
 from framework.recording_blueprint import LOCAL_MAP, OPERATOR, SPEED, STEERING, blueprint
+from framework.recording_checkpoints import CheckpointedFile
 from framework.recording_readback import footer_error, read_entity_rows
 from framework.recording_views import (
     VehicleWindow,
@@ -164,8 +165,11 @@ def probability_grey(grid: OccupancyGrid) -> np.ndarray:
     return grey
 
 
-def _open_sinks(rec: rr.RecordingStream, path: Path | None, spawn: bool) -> None:
-    """Attach a file sink and/or a freshly spawned viewer; file errors name the path."""
+def _open_sinks(
+    rec: rr.RecordingStream, path: Path | None, spawn: bool, parts: CheckpointedFile | None
+) -> None:
+    """Attach a file sink (or the first of its checkpoint parts) and/or a freshly spawned
+    viewer; file errors name the path."""
     if spawn:  # the viewer process only; sinks are attached below, all at once
         rr.spawn(connect=False, recording=rec)
     if path is None:
@@ -178,6 +182,8 @@ def _open_sinks(rec: rr.RecordingStream, path: Path | None, spawn: bool) -> None
     try:
         if spawn:
             rec.set_sinks(rr.FileSink(str(path)), rr.GrpcSink())
+        elif parts is not None:
+            parts.start(rec)
         else:
             rec.save(path)
     except RuntimeError as e:
@@ -190,7 +196,9 @@ class Recorder:
     ``path`` saves to that file (parent directories are created); ``spawn`` also starts a
     viewer (only when asked: never in tests). With neither the recorder is disabled and every
     method is a cheap no-op (``--no-record``). Uses its own ``rr.RecordingStream``, never the
-    global one, so recorders can run side by side.
+    global one, so recorders can run side by side. ``checkpoint_s`` writes the file in parts
+    closed every that many seconds of wall time (``framework.recording_checkpoints``: a killed
+    run loses at most one interval); not with ``spawn``.
     """
 
     def __init__(
@@ -200,8 +208,14 @@ class Recorder:
         path: str | Path | None,
         spawn: bool = False,
         recording_id: str | None = None,
+        checkpoint_s: float | None = None,
     ) -> None:
         self.path: Path | None = Path(path) if path is not None else None
+        self._parts = (
+            CheckpointedFile(self.path, checkpoint_s)
+            if self.path is not None and checkpoint_s is not None and not spawn
+            else None
+        )
         self.enabled: bool = self.path is not None or spawn
         self.write_error: str | None = None
         self._rec: rr.RecordingStream | None = None
@@ -216,7 +230,7 @@ class Recorder:
         if not self.enabled:
             return
         rec = rr.RecordingStream(app_id, recording_id=recording_id)
-        _open_sinks(rec, self.path, spawn)
+        _open_sinks(rec, self.path, spawn, self._parts)
         self._rec = rec
         rec.log(WORLD, rr.Transform3D(scale=[1.0, -1.0, 1.0]), static=True)
         rec.log(WORLD, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
@@ -234,10 +248,13 @@ class Recorder:
             self._time_sent = False
 
     def set_step(self, step: int) -> None:
-        """Set the ``step`` sequence timeline (fusion cycle number)."""
+        """Set the ``step`` sequence timeline (fusion cycle number); starts a new checkpoint
+        part when its interval has passed."""
         if self._rec is not None:
             self._step = int(step)
             self._step_sent = False
+            if self._parts is not None:
+                self._parts.maybe_rotate(self._rec)
 
     def _log(self, path: str, *archetypes: rr.AsComponents, static: bool = False) -> None:
         """``log`` at the current time. The time is handed to rerun only when a row needs it:
@@ -551,6 +568,11 @@ class Recorder:
         except RuntimeError as e:  # a spawned viewer that went away; the file sink is unaffected
             viewer_error = f"viewer stream failed: {e}"
         rec.disconnect()
+        if self._parts is not None:
+            parts_error = self._parts.finish()
+            if parts_error is not None:
+                self.write_error = parts_error
+                return
         self.write_error = footer_error(self.path) if self.path is not None else viewer_error
 
     def __enter__(self) -> Recorder:

@@ -86,6 +86,13 @@ class RecordingConfig(BaseModel):
     object_height_m: float = Field(
         0.5, gt=0, le=10, description="Height of the objects' wire frames in the 3D view, m."
     )
+    checkpoint_every_s: float | None = Field(
+        10.0,
+        gt=0,
+        description="Close the file in parts every N s of wall time, so a killed run loses at "
+        "most N s (framework/recording_checkpoints.py); null: one file, readable only once "
+        "the run closes it.",
+    )
 
 
 class SnapshotConfig(BaseModel):

@@ -13,6 +13,7 @@ from pathlib import Path
 import pytest
 import yaml
 
+from framework.recording_checkpoints import parts_dir
 from framework.recording_readback import entity_paths, footer_error, timeline_values
 from tests.conftest import PIPELINES, ROOT
 
@@ -49,7 +50,8 @@ def test_a_signal_closes_the_recording_cleanly(tmp_path: Path, sig: int):
     )
     try:
         deadline = time.monotonic() + 120.0
-        while not (rrd.exists() and rrd.stat().st_size > 200_000):
+        folder = parts_dir(rrd)  # written in checkpoint parts until the run closes it
+        while sum(f.stat().st_size for f in folder.glob("*")) < 200_000:
             assert proc.poll() is None, proc.communicate()
             assert time.monotonic() < deadline, "the run wrote nothing"
             time.sleep(0.2)
@@ -61,6 +63,7 @@ def test_a_signal_closes_the_recording_cleanly(tmp_path: Path, sig: int):
     assert proc.returncode == 130, err
     assert "interrupted; recording" in err and "closed" in err
     assert footer_error(rrd) is None  # complete: rerun's footer is there
+    assert not parts_dir(rrd).exists()  # the parts were merged into it
     assert "/world/maps/global" in entity_paths(rrd)
     stamps = timeline_values(rrd, "world/vehicle")
     assert len(stamps) > 10 and max(stamps) > 1_000_000_000  # over a simulated second kept
