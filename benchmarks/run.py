@@ -26,6 +26,7 @@ BENCHMARKS = [
     "bench_config",
     "bench_vision",
     "bench_planner",
+    "bench_recording_kill",
 ]
 
 
