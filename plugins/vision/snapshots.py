@@ -85,7 +85,7 @@ class PoseBuffer:
         return interpolate_pose(self._poses[i - 1], self._poses[i], (stamp_ns - t0) / (t1 - t0))
 
 
-def _time(stamp_ns: int) -> list[rr.TimeColumn]:
+def time_column(stamp_ns: int) -> list[rr.TimeColumn]:
     return [rr.TimeColumn(SIM_TIME, duration=np.array([stamp_ns], "timedelta64[ns]"))]
 
 
@@ -104,7 +104,7 @@ def log_pinhole(stream: rr.RecordingStream, sensor: str, camera: CameraModel) ->
 def log_snapshot(stream: rr.RecordingStream, sensor: str, snap: Snapshot) -> None:
     """One snapshot at its stamp: the camera's world pose, the vehicle pose, the image."""
     centre, rot = snap.camera_world()
-    t = _time(snap.stamp_ns)
+    t = time_column(snap.stamp_ns)
     path = camera_path(sensor)
     stream.send_columns(
         path, indexes=t, columns=rr.Transform3D.columns(translation=[centre], mat3x3=[rot])
