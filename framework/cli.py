@@ -39,9 +39,11 @@ def cmd_validate(args: argparse.Namespace) -> int:
     return 0
 
 
-def _raise_interrupt(signum: int, frame: object) -> None:
-    """SIGTERM handled as SIGINT: the run stops and the recording is flushed and closed."""
-    raise KeyboardInterrupt
+def _report_interrupt(rrd: Path | None, write_error: str | None) -> None:
+    done = "" if rrd is None else f"; recording {rrd} closed"
+    if write_error:
+        done += f" ({write_error})"
+    print(f"gridfuse run: interrupted{done}", file=sys.stderr)
 
 
 def _paths(args: argparse.Namespace) -> PathPolicy:
@@ -54,7 +56,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     from framework.outputs import write_pngs
     from framework.recording import Recorder
     from framework.recording_checkpoints import parts_dir
-    from framework.runner import run_pipeline
+    from framework.runner import Runner
 
     plugins: Plugins = args.plugins
     config = _read_config(args.pipeline, plugins)
@@ -77,18 +79,25 @@ def cmd_run(args: argparse.Namespace) -> int:
         spawn=args.spawn,
         checkpoint_s=config.recording.checkpoint_every_s,
     )
-    previous = signal.signal(signal.SIGTERM, _raise_interrupt)
+    runner = Runner(asm, recorder, progress=sys.stderr)
+
+    def stop(signum: int, frame: object) -> None:
+        """First SIGINT/SIGTERM: finish the current tick, then close as at the end; a second
+        one interrupts at once (the recording is still closed)."""
+        if runner.stop.is_set():
+            raise KeyboardInterrupt
+        runner.stop.set()
+
+    previous = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
-        summary = run_pipeline(asm, recorder, progress=sys.stderr)
+        summary = runner.run()
     except KeyboardInterrupt:
         recorder.close()  # flushes: the file is complete up to the interruption
-        done = "" if rrd is None else f"; recording {rrd} closed"
-        if recorder.write_error:
-            done += f" ({recorder.write_error})"
-        print(f"\ngridfuse run: interrupted{done}", file=sys.stderr)
+        _report_interrupt(rrd, recorder.write_error)
         return 130
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
         recorder.close()
     print(summary.format())
     if rrd is not None:
@@ -98,6 +107,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.png:
         for p in write_pngs(asm, Path(args.png)):
             print(f"png              {p}")
+    if runner.stop.is_set():
+        _report_interrupt(rrd, recorder.write_error)
+        return 130
     return 0
 
 

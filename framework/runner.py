@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import heapq
 import sys
+import threading
 import time
 from collections import deque
 from dataclasses import dataclass, field
@@ -52,8 +53,10 @@ class Runner:
         self.asm = asm
         self.rec = recorder
         self.progress = progress
+        self.stop = threading.Event()  # set (e.g. by a signal handler) to end the run early
         run = asm.config.run
         self.duration_ns = seconds_to_ns(run.duration_s)
+        self.end_ns = self.duration_ns  # where the run ended (ns): earlier if stopped
         self.clock = SimulatedClock() if run.clock == "simulated" else WallClock()
         self.board = Blackboard(
             latency_ns=seconds_to_ns(run.latency_s), max_buffer=run.max_buffer, drops=asm.drops
@@ -93,7 +96,7 @@ class Runner:
         self._log_static()
         schedule = self._initial_schedule()
         last_progress = t0
-        while schedule and schedule[0][0] < self.duration_ns:
+        while schedule and schedule[0][0] < self.duration_ns and not self.stop.is_set():
             stamp = schedule[0][0]
             self._take_snapshots_before(stamp)
             self.clock.advance_to(stamp)
@@ -302,7 +305,11 @@ class Runner:
         )
 
     def _finish(self, t0: float) -> RunSummary:
-        end = self.duration_ns
+        # stopped early: everything up to the last tick run is fused and counted as run
+        end = (
+            min(self.duration_ns, self.clock.now_ns + 1) if self.stop.is_set() else self.duration_ns
+        )
+        self.end_ns = end
         self.clock.now_ns = max(self.clock.now_ns, end - 1)
         fused = self.counters.beams
         self._deliver(self.board.flush())

@@ -79,7 +79,7 @@ class RunSummary:
             steps=runner.counters.steps,
             recorded_steps=runner.counters.recorded_steps,
             wall_s=wall_s,
-            sim_s=runner.duration_ns * 1e-9,
+            sim_s=runner.end_ns * 1e-9,
             metrics=metrics,
             sensors={s.name: s.counters() for s in asm.sensors if s.counters()},
             events=list(runner.events),

@@ -56,12 +56,15 @@ def test_a_signal_closes_the_recording_cleanly(tmp_path: Path, sig: int):
             assert time.monotonic() < deadline, "the run wrote nothing"
             time.sleep(0.2)
         proc.send_signal(sig)
-        _, err = proc.communicate(timeout=60)
+        out, err = proc.communicate(timeout=60)
     finally:
         if proc.poll() is None:
             proc.kill()
     assert proc.returncode == 130, err
     assert "interrupted; recording" in err and "closed" in err
+    # the run stopped after its current tick and summed up what it had done
+    sim_s = float(out.split("simulated time")[1].split()[0])
+    assert 1.0 < sim_s < 3600.0, out
     assert footer_error(rrd) is None  # complete: rerun's footer is there
     assert not parts_dir(rrd).exists()  # the parts were merged into it
     assert "/world/maps/global" in entity_paths(rrd)
