@@ -229,6 +229,11 @@ def _row(variant: str, timing: tuple[float, float], ticks: int, **extra: object)
         f"{WORKLOAD:<18} {variant:<30} {row['observations_per_s']:>9,.0f} encoder obs/s "
         f"{row['ticks_per_s']:>9,.0f} ticks/s ({row['us_per_tick']:.2f} us per tick)"
         + (f"  ratio {extra['ratio']:.2f}" if "ratio" in extra else "")
+        + (
+            f"  bar {BAR_OBS_PER_S:,}: {'met' if extra['meets_bar'] else 'NOT met'}"
+            if "meets_bar" in extra
+            else ""
+        )
         + (f"  [busy machine: cpu share {cpu_share:.2f}]" if cpu_share < 0.95 else "")
     )
     return row
