@@ -142,8 +142,8 @@ class StructuredLightRangeSensor(LogicalSensor):
 
     def __init__(self, config: StructuredLightRangeConfig, context: Any) -> None:
         super().__init__(config, context)
-        self.camera, self.projector = load_rig(_rig_path(config, context)).build()
-        rig = load_rig(config.rig, context.config_dir)
+        rig = load_rig(_rig_path(config, context))  # once, through the run's path policy
+        self.camera, self.projector = rig.build()
         self.triangulator = Triangulator(
             self.camera, self.projector, rig.min_range_m, config.max_range_m, config.floor_z_m
         )

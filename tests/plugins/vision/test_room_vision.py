@@ -70,3 +70,26 @@ def test_ir_and_vision_beat_ir_alone_on_the_room(plugins, tmp_path) -> None:
           f"{both[key('cross_entropy_observed')]:.4f}")  # fmt: skip
     assert both[key("accuracy_observed")] > ir[key("accuracy_observed")]
     assert both[key("cross_entropy_observed")] < ir[key("cross_entropy_observed")]
+
+
+def test_the_range_sensor_reads_its_rig_only_through_the_path_policy(tmp_path) -> None:
+    from types import SimpleNamespace
+
+    from plugins.vision.rig import RigConfig
+    from plugins.vision.sensors import StructuredLightRangeConfig, StructuredLightRangeSensor
+
+    allowed = tmp_path / "resolved" / "rig.yaml"  # where the policy sends ``rig:``
+    allowed.parent.mkdir()
+    allowed.write_text(yaml.safe_dump(RigConfig(min_range_m=0.4).model_dump(mode="json")))
+    asked = []
+
+    def resolve(path: str, key: str) -> Path:
+        asked.append((path, key))
+        return allowed
+
+    cfg = StructuredLightRangeConfig(name="vision", kind="structured_light", camera="cam",
+                                     rig="written.yaml")  # fmt: skip
+    context = SimpleNamespace(resolve_path=resolve, config_dir=tmp_path, grid_resolution_m=0.1)
+    sensor = StructuredLightRangeSensor(cfg, context)  # written.yaml itself does not exist
+    assert asked == [("written.yaml", "rig")]
+    assert sensor.triangulator.min_range_m == 0.4
