@@ -35,19 +35,24 @@ give one at a time. The kernels release the GIL.
 from __future__ import annotations
 
 import math
+import os
 import threading
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 
 from framework.grid import GridGeometry, OccupancyGrid
 from framework.kernels import _beam_update as _k
+from framework.kernels import _two_core as _k2
 
 RASTERIZERS = ("exhaustive", "center_point")
 UPDATE_RULES = ("bayes", "thesis")
 
 _RASTERIZER_CODES = {"exhaustive": _k.EXHAUSTIVE, "center_point": _k.CENTER_POINT}
 _RULE_CODES = {"bayes": _k.BAYES, "thesis": _k.THESIS}
+Threads = Literal[1, 2, "auto"]
 _F32 = np.dtype(np.float32)
 _BOOL = np.dtype(np.bool_)
 
@@ -146,6 +151,7 @@ def apply_beams(
     rasterizer: str = "center_point",
     rule: str = "bayes",
     free_probability: float = 0.3,
+    threads: Threads = 1,
 ) -> int:
     """Update ``grid`` in place with every beam of ``beams``, in batch order.
 
@@ -154,8 +160,14 @@ def apply_beams(
     clipped to the grid's clamp range like every probability). Returns the number of cell
     updates done (free plus window cells, once per beam that updates them); every updated
     cell is marked in ``grid.observed``.
+
+    ``threads``: ``1``, ``2`` (two spatial tiles on two cores, :mod:`framework.kernels.
+    _two_core`) or ``"auto"`` (two where :func:`plan_threads` expects it to pay). The grid
+    and the count are bit-identical whichever is used, clamped or not, for both rules.
     """
     r_code, u_code = _codes(rasterizer, rule)
+    if threads not in THREADS:
+        raise ValueError(f"threads must be one of {THREADS}, got {threads!r}")
     fp_free = float(free_probability)
     if not 0.0 <= fp_free <= 1.0:
         raise ValueError(f"free_probability must lie in [0, 1], got {free_probability}")
@@ -167,31 +179,148 @@ def apply_beams(
     g = grid.geometry
     pmin, pmax = float(grid.clamp_min), float(grid.clamp_max)
     p_free = min(max(fp_free, pmin), pmax)
-    fs, ks = _scratch(beams.masses.shape[1], beams.bin_width_m / g.resolution_m, g.width, g.height)
-    return int(
-        _k.apply_beams_kernel(
-            grid.log_odds,
-            grid.observed,
-            beams.origins_m,
-            beams.angles_rad,
-            beams.window_start_m,
-            beams.masses,
-            beams.n_bins,
-            float(g.origin_x_m),
-            float(g.origin_y_m),
-            float(g.resolution_m),
-            beams.bin_width_m,
-            math.log(p_free / (1.0 - p_free)),
-            pmin,
-            pmax,
-            float(grid.clamp_log_odds[0]),
-            float(grid.clamp_log_odds[1]),
-            r_code,
-            u_code,
-            fs,
-            ks,
-        )
+    args = (
+        grid.log_odds,
+        grid.observed,
+        beams.origins_m,
+        beams.angles_rad,
+        beams.window_start_m,
+        beams.masses,
+        beams.n_bins,
+        float(g.origin_x_m),
+        float(g.origin_y_m),
+        float(g.resolution_m),
+        beams.bin_width_m,
+        math.log(p_free / (1.0 - p_free)),
+        pmin,
+        pmax,
+        float(grid.clamp_log_odds[0]),
+        float(grid.clamp_log_odds[1]),
+        r_code,
+        u_code,
     )
+    if threads != 1 and g.width >= 2 and (threads == 2 or _may_pay(beams, g)):
+        plan = plan_threads(g, beams, rule, threads)
+        if plan.threads == 2:
+            return _apply_two_tiles(args, beams, g, plan)
+    fs, ks = _scratch(beams.masses.shape[1], beams.bin_width_m / g.resolution_m, g.width, g.height)
+    return int(_k.apply_beams_kernel(*args, fs, ks))
+
+
+THREADS = (1, 2, "auto")
+AUTO_MIN_CELLS = 150_000.0
+"""``auto`` uses two cores from this many estimated cell updates per parallel section: the
+hand-over to the second thread and back costs tens of microseconds (about 90 us on a
+loaded two-core machine, measured), the kernel does about 240 k updates per millisecond."""
+AUTO_MAX_SHARE = 0.75
+"""... and only when the larger tile (with the set-up of crossing beams) has at most this
+share of the one-core work."""
+FIXED_CELLS = 95.0
+"""A beam's fixed cost in free-cell equivalents (about 600 cycles at 6.3 per cell)."""
+CROSSING_CELLS = 30.0
+"""What a beam crossing the cut costs the worker that owns few of its cells: the ray and
+column set-up (trigonometry, clipping) before the jump to its tile."""
+
+
+@dataclass(frozen=True)
+class TilePlan:
+    """How :func:`apply_beams` will run a batch: ``threads`` (1 or 2), the cut ``split``
+    (tile 0 owns columns ``ix < split``), the estimated cost of each tile and of one core
+    (cell-update equivalents), the crossing beams, and the ``barriers`` (``thesis``: beams
+    whose window may straddle the cut, run on one core between two parallel sections)."""
+
+    threads: int
+    split: int
+    cost_tiles: tuple[float, float]
+    cost_one_core: float
+    crossing: int
+    barriers: np.ndarray
+    ranges: np.ndarray
+
+
+def plan_threads(geometry: GridGeometry, beams: BeamBatch, rule: str, threads: Threads) -> TilePlan:
+    """The tile plan of a batch: the cut balancing the estimated work, and for ``"auto"``
+    whether two cores pay (enough work per parallel section, a balanced cut, a second CPU
+    this process may use)."""
+    n = len(beams)
+    ranges = np.empty((n, 4), np.int64)
+    density = np.empty(geometry.width + 1, np.float64)
+    split, left, right, crossing = _k2.plan_split(
+        beams.origins_m, beams.angles_rad, beams.window_start_m, beams.n_bins,
+        float(geometry.origin_x_m), float(geometry.origin_y_m), float(geometry.resolution_m),
+        beams.bin_width_m, geometry.width, geometry.height, FIXED_CELLS, ranges, density,
+    )  # fmt: skip
+    barriers = np.zeros(n, np.bool_)
+    n_barriers = _k2.mark_barriers(ranges, split, barriers) if rule == "thesis" else 0
+    one = left + right
+    use = 2
+    if threads == "auto":
+        worst = max(left, right) + CROSSING_CELLS * crossing
+        sections = n_barriers + 1
+        if _usable_cpus() < 2 or one / sections < AUTO_MIN_CELLS or worst > AUTO_MAX_SHARE * one:
+            use = 1
+    return TilePlan(use, int(split), (left, right), one, int(crossing), barriers, ranges)
+
+
+def _may_pay(beams: BeamBatch, g: GridGeometry) -> bool:
+    """An upper bound of the batch's work (every beam as long as the longest) reaches
+    :data:`AUTO_MIN_CELLS`: below it ``auto`` is one core without planning (a scan of a few
+    hundred beams is ~0.1 ms of kernel, the plan would add a tenth)."""
+    longest = float(beams.window_start_m.max()) + beams.masses.shape[1] * beams.bin_width_m
+    per_beam = FIXED_CELLS + 1.5 * longest / g.resolution_m
+    return len(beams) * per_beam >= AUTO_MIN_CELLS
+
+
+def _usable_cpus() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+_POOL: ThreadPoolExecutor | None = None
+_POOL_LOCK = threading.Lock()
+_FAR = 1 << 40  # beyond any column: tile 0 owns ix < split, tile 1 ix >= split
+
+
+def _pool() -> ThreadPoolExecutor:
+    global _POOL
+    with _POOL_LOCK:
+        if _POOL is None:
+            _POOL = ThreadPoolExecutor(max_workers=1, thread_name_prefix="gridfuse-tile")
+        return _POOL
+
+
+def _run_tile(args: tuple, g: GridGeometry, ranges: np.ndarray, x_lo: int, x_hi: int,
+              b0: int, b1: int) -> int:  # fmt: skip
+    masses = args[5]
+    fs, ks = _scratch(masses.shape[1], args[10] / g.resolution_m, g.width, g.height)
+    return int(_k2.tile_kernel(*args, fs, ks, ranges, x_lo, x_hi, b0, b1))
+
+
+def _apply_two_tiles(args: tuple, beams: BeamBatch, g: GridGeometry, plan: TilePlan) -> int:
+    """Both tiles in parallel (tile 1 on the pool's thread, tile 0 on this one) over each
+    section between ``thesis`` barriers; every barrier beam on one core in between."""
+    n = len(beams)
+    cuts = np.flatnonzero(plan.barriers).tolist() + [n]
+    fs, ks = _scratch(beams.masses.shape[1], beams.bin_width_m / g.resolution_m, g.width, g.height)
+    total = 0
+    b0 = 0
+    for cut in cuts:
+        if b0 < cut:
+            far = _pool().submit(_run_tile, args, g, plan.ranges, plan.split, _FAR, b0, cut)
+            try:
+                total += _run_tile(args, g, plan.ranges, -_FAR, plan.split, b0, cut)
+            finally:
+                total += far.result()
+        if cut < n:
+            one = tuple(a[cut : cut + 1] if i in _BEAM_ARGS else a for i, a in enumerate(args))
+            total += int(_k.apply_beams_kernel(*one, fs, ks))
+        b0 = cut + 1
+    return total
+
+
+_BEAM_ARGS = frozenset(range(2, 7))  # origins, angles, window starts, masses, n_bins
 
 
 _SCRATCH = threading.local()

@@ -34,6 +34,12 @@ class FusionConfig(BaseModel):
         description="P(occ) given to cells before the pdf window (default 0.3 for bayes, "
         "0.0 for thesis, as Appendix C sets them to 0).",
     )
+    threads: Literal[1, 2, "auto"] = Field(
+        "auto",
+        description="Cores for the beam updates: 1, 2 (two spatial tiles, bit-identical "
+        "maps) or auto (two where a view's batch is large enough to pay, see "
+        "framework.beam_update.plan_threads).",
+    )
 
     def free_p(self) -> float:
         if self.free_probability is not None:

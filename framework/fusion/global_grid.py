@@ -65,6 +65,7 @@ def update_with_view(
         rasterizer=config.rasterizer,
         rule=config.rule,
         free_probability=config.free_p(),
+        threads=config.threads,
     )
     return FusionStep(int(valid.sum()), updates, origins, angles)
 

@@ -313,6 +313,40 @@ def _split_scratch(fs, ks, max_bins):
     return win, fs[cap : 2 * cap], fs[2 * cap : 3 * cap], memo
 
 
+@njit(cache=True, nogil=True, inline="always")
+def beam_body(target, win, post, cum, memo, bits, masses, b, n, cx, cy, dx, dy, uw, qc, u_free,
+              t_hi, pmin, pmax, lmin, lmax, rasterizer, rule):  # fmt: skip
+    """One beam of the batch kernel (its frame from :func:`_beam_window`, cell coordinates):
+    free cells, window cells, rule. Returns its cell updates. Shared with the two-core
+    worker (:mod:`._two_core`), which runs it unchanged on the beams lying in its tile."""
+    lo, obs, _, _, _, _, _, _, width, height = target
+    total = 0
+    t1, ray, state = ray_start(cx, cy, dx, dy, 0.0, t_hi, width, height)
+    inside = state[0] < t1
+    if inside:
+        nf, inside, state = free_cells_all(target, ray, state, t1, bits, u_free)
+        total += nf
+    k = 0
+    first = 0
+    if rasterizer == CENTER_POINT:
+        if centres_inside(n, qc, uw, ray, width, height):
+            k = center_point_cells_inside(n, qc, uw, ray, win, width)
+        else:
+            k, first = center_point_cells(n, qc, uw, ray, win, width, height)
+        if rule == THESIS or first > 0:
+            group_masses(masses, b, first, k, win)
+    elif inside:
+        k = exhaustive_walk(masses, b, n, qc, uw, cum, win, width, height, ray, state, t1)
+    total += k
+    if rule == THESIS:
+        _thesis_rule(lo, obs, width, win, k, pmin, pmax, lmin, lmax, post)
+    elif rasterizer == CENTER_POINT and first == 0:
+        _bayes_center_memo(lo, obs, width, win, k, masses, b, n, pmin, pmax, lmin, lmax, memo)
+    else:
+        _bayes_direct(lo, obs, width, win, k, pmin, pmax, lmin, lmax, post)
+    return total
+
+
 def _make_kernels(stamp):
     """Build the batch kernels; ``stamp`` only enters their cache key (see above)."""
 
@@ -352,31 +386,9 @@ def _make_kernels(stamp):
             dx, dy, uw, u_free, t_hi = _beam_window(qc, angles[b], window_start[b] / res, n,
                                                     rasterizer)  # fmt: skip
             cx, cy = last_cx, last_cy
-            t1, ray, state = ray_start(cx, cy, dx, dy, 0.0, t_hi, width, height)
-            inside = state[0] < t1
-            if inside:
-                nf, inside, state = free_cells_all(target, ray, state, t1, bits, u_free)
-                total += nf
-            k = 0
-            first = 0
-            if rasterizer == CENTER_POINT:
-                if centres_inside(n, qc, uw, ray, width, height):
-                    k = center_point_cells_inside(n, qc, uw, ray, win, width)
-                else:
-                    k, first = center_point_cells(n, qc, uw, ray, win, width, height)
-                if rule == THESIS or first > 0:
-                    group_masses(masses, b, first, k, win)
-            elif inside:
-                k = exhaustive_walk(masses, b, n, qc, uw, cum, win, width, height, ray, state,
-                                    t1)  # fmt: skip
-            total += k
-            if rule == THESIS:
-                _thesis_rule(lo, obs, width, win, k, pmin, pmax, lmin, lmax, post)
-            elif rasterizer == CENTER_POINT and first == 0:
-                _bayes_center_memo(lo, obs, width, win, k, masses, b, n, pmin, pmax, lmin,
-                                   lmax, memo)  # fmt: skip
-            else:
-                _bayes_direct(lo, obs, width, win, k, pmin, pmax, lmin, lmax, post)
+            total += beam_body(target, win, post, cum, memo, bits, masses, b, n, cx, cy, dx,
+                               dy, uw, qc, u_free, t_hi, pmin, pmax, lmin, lmax, rasterizer,
+                               rule)  # fmt: skip
         return total
 
     @njit(cache=True, nogil=True, _nrt=False)
