@@ -23,29 +23,17 @@ import tempfile
 import time
 from pathlib import Path
 
-import yaml
-
 ROOT = Path(__file__).resolve().parents[1]
 if __package__ in (None, ""):
     sys.path.insert(0, str(ROOT))
 
 from framework.recording_checkpoints import parts_dir  # noqa: E402
 from framework.recording_readback import footer_error, timeline_values  # noqa: E402
+from tests.long_room import long_room  # noqa: E402
 
 KILLS = int(os.environ.get("GRIDFUSE_BENCH_KILLS", "20"))
 INTERVAL_S = 1.0
 SEED = 8
-
-
-def _pipeline(tmp: Path) -> Path:
-    doc = yaml.safe_load((ROOT / "pipelines" / "room.yaml").read_text())
-    doc["world"] = str(ROOT / "pipelines" / "worlds" / "room.yaml")
-    doc["run"]["duration_s"] = 3600.0
-    doc["sensors"][3]["backend"] = "sim"
-    doc["recording"]["checkpoint_every_s"] = INTERVAL_S
-    path = tmp / "room_kill.yaml"
-    path.write_text(yaml.safe_dump(doc))
-    return path
 
 
 def _one_kill(tmp: Path, pipeline: Path, wait_s: float, k: int) -> dict:
@@ -85,7 +73,7 @@ def run() -> list[dict]:
     rows = []
     with tempfile.TemporaryDirectory() as tmp_name:
         tmp = Path(tmp_name)
-        pipeline = _pipeline(tmp)
+        pipeline = long_room(tmp, INTERVAL_S)
         results = [_one_kill(tmp, pipeline, rng.uniform(1.0, 5.0), k) for k in range(KILLS)]
     all_loaded = all(r["loaded"] == r["parts"] for r in results)
     worst = max(r["lost_s"] for r in results)

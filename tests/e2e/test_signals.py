@@ -11,21 +11,11 @@ import time
 from pathlib import Path
 
 import pytest
-import yaml
 
 from framework.recording_checkpoints import parts_dir
 from framework.recording_readback import entity_paths, footer_error, timeline_values
-from tests.conftest import PIPELINES, ROOT
-
-
-def _long_room(tmp: Path) -> Path:
-    doc = yaml.safe_load((PIPELINES / "room.yaml").read_text())
-    doc["world"] = str(PIPELINES / "worlds" / "room.yaml")
-    doc["run"]["duration_s"] = 3600.0  # far longer than the test waits
-    doc["sensors"][3]["backend"] = "sim"
-    path = tmp / "long_room.yaml"
-    path.write_text(yaml.safe_dump(doc))
-    return path
+from tests.conftest import ROOT
+from tests.long_room import long_room
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
@@ -38,7 +28,7 @@ def test_a_signal_closes_the_recording_cleanly(tmp_path: Path, sig: int):
             "-m",
             "framework.cli",
             "run",
-            str(_long_room(tmp_path)),
+            str(long_room(tmp_path)),
             "--rrd",
             str(rrd),
         ],

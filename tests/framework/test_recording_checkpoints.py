@@ -11,12 +11,11 @@ import sys
 import time
 from pathlib import Path
 
-import yaml
-
 from framework.recording import Recorder
 from framework.recording_checkpoints import PARTIAL, parts_dir
 from framework.recording_readback import footer_error, timeline_values
-from tests.conftest import PIPELINES, ROOT
+from tests.conftest import ROOT
+from tests.long_room import long_room
 
 N_STEPS = 12
 
@@ -62,24 +61,13 @@ def test_a_run_shorter_than_the_interval_is_one_renamed_part(tmp_path: Path):
     assert timeline_values(path, "metrics/k") == [0, 100_000_000, 200_000_000]
 
 
-def _long_room(tmp: Path, checkpoint_s: float) -> Path:
-    doc = yaml.safe_load((PIPELINES / "room.yaml").read_text())
-    doc["world"] = str(PIPELINES / "worlds" / "room.yaml")
-    doc["run"]["duration_s"] = 3600.0
-    doc["sensors"][3]["backend"] = "sim"
-    doc["recording"]["checkpoint_every_s"] = checkpoint_s
-    path = tmp / "long_room.yaml"
-    path.write_text(yaml.safe_dump(doc))
-    return path
-
-
 def test_sigkill_leaves_parts_that_all_load(tmp_path: Path):
     """A run killed with SIGKILL: every ``.rrd`` part verifies and reads back, the steps they
     hold run without a gap from the start, and only the last, partial part is lost."""
     rrd = tmp_path / "run.rrd"
     folder = parts_dir(rrd)
     env = {**os.environ, "NUMBA_CACHE_DIR": str(ROOT / ".numba_cache")}
-    cmd = [sys.executable, "-m", "framework.cli", "run", str(_long_room(tmp_path, 0.5))]
+    cmd = [sys.executable, "-m", "framework.cli", "run", str(long_room(tmp_path, 0.5))]
     proc = subprocess.Popen([*cmd, "--rrd", str(rrd)], cwd=ROOT, env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
     try:
