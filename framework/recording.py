@@ -498,6 +498,47 @@ class Recorder:
         lvl = _LEVELS.get(level.lower(), level.upper())
         self._log(EVENTS, rr.TextLog(text, level=lvl))
 
+    # -- navigation (issue 9: the exploration's plan, frontier and path) --------------------
+
+    def log_navigation(
+        self,
+        stamp_ns: int,
+        *,
+        plan_m: np.ndarray | None = None,
+        goal_m: np.ndarray | None = None,
+        frontier_m: np.ndarray | None = None,
+        cell_m: float = 0.1,
+        path_m: np.ndarray | None = None,
+    ) -> None:
+        """Map frame, metres, at ``sim_time`` ``stamp_ns`` (the recorder's own time is put
+        back afterwards): ``world/navigation/plan`` the planned waypoints ``(n, 2)`` as a
+        line strip, ``.../goal`` the goal point, ``.../frontier`` the frontier cells' centres
+        ``(m, 2)`` as squares of side ``cell_m``, ``.../path`` the vehicle's path so far as a
+        line strip. Only the parts given are logged."""
+        if self._rec is None:
+            return
+        before = self._now_ns
+        self.set_time(stamp_ns)
+        nav = "world/navigation"
+        if plan_m is not None:
+            plan = np.asarray(plan_m, np.float64).reshape(-1, 2)
+            self._log(f"{nav}/plan", rr.LineStrips2D([plan], colors=(0, 160, 255), draw_order=6.0))
+        if goal_m is not None:
+            goal = np.asarray(goal_m, np.float64).reshape(-1, 2)
+            self._log(f"{nav}/goal", rr.Points2D(goal, colors=(0, 200, 80), radii=0.08))
+        if frontier_m is not None:
+            cells = np.asarray(frontier_m, np.float64).reshape(-1, 2)
+            square = rr.Boxes2D(
+                centers=cells, sizes=np.full((len(cells), 2), cell_m), colors=(255, 0, 200),
+                draw_order=4.0,
+            )  # fmt: skip
+            self._log(f"{nav}/frontier", square)
+        if path_m is not None:
+            path = np.asarray(path_m, np.float64).reshape(-1, 2)
+            self._log(f"{nav}/path", rr.LineStrips2D([path], colors=(255, 200, 0), draw_order=5.0))
+        if before is not None:
+            self.set_time(before)
+
     # -- for plugins that log their own entities (issue 6: vision snapshots) ---------------
 
     @property

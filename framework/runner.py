@@ -18,6 +18,8 @@ from framework.assembly import Assembly
 from framework.beam_update import warm_up
 from framework.blackboard import Blackboard, DropReason
 from framework.clock import SimulatedClock, WallClock
+from framework.geometry import Pose2D
+from framework.grid import OccupancyGrid
 from framework.metrics import RadialProfile, radial_profile
 from framework.objects import find_objects
 from framework.observations import (
@@ -31,6 +33,7 @@ from framework.recording import Recorder
 from framework.recording_views import VehicleWindow, window_cells
 from framework.sensors import TOPIC_POSE, TOPIC_RANGE, TOPIC_RAW, LogicalSensor
 from framework.summary import RunSummary
+from framework.vehicles import NavigationInputs
 
 
 @dataclass
@@ -78,6 +81,18 @@ class Runner:
         for s in asm.sensors:
             for topic in s.consumes:
                 self._consumers.setdefault(topic, []).append(s)
+        self._latest_ranges: dict[str, RangeObservation] = {}  # per source, for navigation
+        asm.vehicle.bind_navigation(
+            NavigationInputs(self._decided_map, self._latest_ranges.get, self._map_pose, recorder)
+        )
+
+    def _decided_map(self) -> tuple[OccupancyGrid, np.ndarray]:
+        grid = self.asm.fusion.global_map
+        return grid, self.asm.decision.decide(grid)
+
+    def _map_pose(self) -> tuple[int, Pose2D] | None:
+        last = self.poses.last_stamp
+        return None if last is None else (last, self.poses.at(last))
 
     def _topics(self) -> set[str]:
         topics = {TOPIC_RANGE, TOPIC_POSE, TOPIC_RAW}
@@ -155,6 +170,7 @@ class Runner:
                 self.rec.set_time(obs.stamp_ns)  # type: ignore[attr-defined]
                 if topic == TOPIC_RANGE and isinstance(obs, RangeObservation):
                     self._parked.append(obs)
+                    self._latest_ranges[obs.source] = obs
                     self._fuse_parked()
                 elif topic == TOPIC_RAW and isinstance(obs, RawReading):
                     if self.asm.config.recording.raw:

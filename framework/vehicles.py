@@ -7,12 +7,20 @@ world from that pose, while the fusion only ever sees the pose the pose sensors 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, ClassVar, Literal
+from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
 from framework.geometry import Pose2D
+
+if TYPE_CHECKING:
+    import numpy as np
+
+    from framework.grid import OccupancyGrid
+    from framework.observations import RangeObservation
+    from framework.recording import Recorder
 
 
 @dataclass(frozen=True, slots=True)
@@ -29,6 +37,28 @@ class VehicleState:
     wheel_travel_m: float = 0.0
 
 
+@dataclass(frozen=True, slots=True)
+class NavigationInputs:
+    """What a vehicle may navigate by (issue 9), handed over once by the runner after
+    assembly (:meth:`Vehicle.bind_navigation`); every callable answers from the run's state
+    as it is when called, never from the simulated world:
+
+    - ``decided_map()``: the fusion's global map and its decided labels (``EMPTY``,
+      ``OCCUPIED``, ``UNKNOWN`` of :mod:`framework.decisions`), both ``(height, width)``;
+    - ``latest_ranges(source)``: the newest range observation (sensor view, vehicle frame)
+      the blackboard has delivered from sensor ``source``, or None;
+    - ``map_pose()``: ``(stamp_ns, pose)`` of the newest pose the views are registered at
+      (the frame the global map is in: odometry, or the true pose without a pose sensor),
+      or None before the first;
+    - ``recorder``: the run's recorder, for the navigation's own rows (plan, frontier).
+    """
+
+    decided_map: Callable[[], tuple[OccupancyGrid, np.ndarray]]
+    latest_ranges: Callable[[str], RangeObservation | None]
+    map_pose: Callable[[], tuple[int, Pose2D] | None]
+    recorder: Recorder | None = None
+
+
 class Vehicle(ABC):
     """Base of every simulated vehicle."""
 
@@ -41,6 +71,10 @@ class Vehicle(ABC):
 
     def bind_world(self, world: Any) -> None:  # noqa: B027 - optional hook
         """Called once with the simulated world (collisions); the default ignores it."""
+
+    def bind_navigation(self, inputs: NavigationInputs) -> None:  # noqa: B027 - optional hook
+        """Called once by the runner before the first ``advance_to`` with what the vehicle
+        may navigate by (obstacle avoidance, exploration); the default ignores it."""
 
     def __init__(self, config: Any) -> None:
         self.config = config

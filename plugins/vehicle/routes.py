@@ -5,13 +5,16 @@ through the :class:`~plugins.vehicle.drive.DriveController`, i.e. through the th
 voltages (3.4.2, DRIVING.C):
 
 - ``script``: operator commands at given times (``speed_up``, ``slow_down``, ``steer_left``,
-  ``steer_right``, ``stop``, ``straight``, ``stop_steering``, ``steer_to``), each executed at
-  the first simulation step at or after its ``at_s``;
+  ``steer_right``, ``stop``, ``straight``, ``stop_steering``, ``steer_to``; the arrow keys'
+  names ``faster``, ``slower``, ``left``, ``right`` too), each executed at the first
+  simulation step at or after its ``at_s``;
 - ``waypoints``: pure pursuit on a polyline. The wanted ``speed_m_s`` becomes the nearest
   Speed level the speed keys can reach (2.5 .. 4.7 V), pressed once at the start; every
   tick the steering is sent to ``atan(2 L sin(alpha) / d)`` (alpha the bearing of the
   look-ahead point, d its distance, L the wheelbase), clipped to the steering limits;
-- ``none``: nothing (the controller can still be driven from code).
+- ``none``: nothing (the controller can still be driven from code);
+- ``explore`` (:mod:`plugins.vehicle.explore`) and ``keyboard`` (:mod:`plugins.vehicle.teleop`),
+  joined to these in :mod:`plugins.vehicle.sim_vehicle`.
 """
 
 from __future__ import annotations
@@ -45,7 +48,17 @@ Command = Literal[
     "straight",
     "stop_steering",
     "steer_to",
+    "faster",
+    "slower",
+    "left",
+    "right",
 ]
+ALIASES = {  # the thesis's arrow keys by name (issue 9 item 4)
+    "faster": "speed_up",
+    "slower": "slow_down",
+    "left": "steer_left",
+    "right": "steer_right",
+}
 
 
 class WaypointsRouteConfig(BaseModel):
@@ -125,8 +138,9 @@ class ScriptRoute(RouteSource):
                 controller.steer_to(cmd.angle_deg)
                 done.append(f"steer_to {cmd.angle_deg:g}")
             else:
-                getattr(controller, cmd.command)()
-                done.append(cmd.command)
+                command = ALIASES.get(cmd.command, cmd.command)
+                getattr(controller, command)()
+                done.append(command)
         return done
 
 

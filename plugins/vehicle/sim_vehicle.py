@@ -16,14 +16,16 @@ from __future__ import annotations
 import bisect
 import math
 from dataclasses import dataclass, replace
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from framework.geometry import Pose2D, wrap_angle
-from framework.vehicles import Vehicle, VehicleState
+from framework.vehicles import NavigationInputs, Vehicle, VehicleState
+from plugins.vehicle.avoidance import AvoidanceConfig, RangeReflex
 from plugins.vehicle.collision import FootprintContact
 from plugins.vehicle.drive import LIMITS_DEG, STRAIGHT_DEG, DriveController, SimulatedDrive
+from plugins.vehicle.explore import ExploreRoute, ExploreRouteConfig
 from plugins.vehicle.kinematics import (
     FOOTPRINT_M,
     REAR_OVERHANG_M,
@@ -34,10 +36,18 @@ from plugins.vehicle.kinematics import (
 )
 from plugins.vehicle.routes import (
     NoRouteConfig,
-    RouteConfig,
+    RouteSource,
+    ScriptRouteConfig,
     WaypointsRouteConfig,
     build_route,
 )
+from plugins.vehicle.teleop import KeyboardRoute, KeyboardRouteConfig
+
+VehicleRouteConfig = Annotated[
+    WaypointsRouteConfig | ScriptRouteConfig | NoRouteConfig | ExploreRouteConfig
+    | KeyboardRouteConfig,
+    Field(discriminator="kind"),
+]  # fmt: skip
 
 
 class CarLikeConfig(BaseModel):
@@ -74,8 +84,12 @@ class CarLikeConfig(BaseModel):
     sim_step_s: float = Field(0.01, gt=0, le=1.0, description="Simulation step, seconds.")
     history_s: float = Field(1.0, gt=0, description="How far back state() can look, s.")
     world_collision: bool = Field(True, description="Stop at the first obstacle touched.")
-    route: RouteConfig = Field(
+    route: VehicleRouteConfig = Field(
         default_factory=lambda: NoRouteConfig(kind="none"), description="What drives it."
+    )
+    avoidance: AvoidanceConfig | None = Field(
+        None,
+        description="The reflex on the IR ranges (plugins/vehicle/avoidance.py); null: off.",
     )
 
     @model_validator(mode="after")
@@ -91,7 +105,8 @@ class CarLikeConfig(BaseModel):
         if round(self.sim_step_s * 1e9) < 1:
             raise ValueError("sim_step_s must be at least 1 ns")
         route = self.route
-        if isinstance(route, WaypointsRouteConfig) and route.speed_m_s > self.max_speed_m_s:
+        fast = isinstance(route, WaypointsRouteConfig | ExploreRouteConfig)
+        if fast and route.speed_m_s > self.max_speed_m_s:  # type: ignore[union-attr]
             raise ValueError(f"route.speed_m_s exceeds max_speed_m_s ({self.max_speed_m_s})")
         return self
 
@@ -151,7 +166,19 @@ class CarLikeVehicle(Vehicle):
         self.controller = DriveController(
             self.drive, c.steering_limits_deg, c.steering_tolerance_deg
         )
-        self.route = build_route(c.route, c.wheelbase_m, c.max_speed_m_s, c.motor_time_constant_s)
+        self.route = self._build_route(c)
+        self.reflex = (
+            None
+            if c.avoidance is None
+            else RangeReflex(
+                c.avoidance,
+                self.footprint_rect_m,
+                c.wheelbase_m,
+                c.motor_time_constant_s,
+                c.max_speed_m_s,
+            )
+        )
+        self.navigation: NavigationInputs | None = None
         self.command_log: list[tuple[int, str]] = []
         x, y, th = c.start_pose
         self._now = VehicleState(
@@ -182,6 +209,27 @@ class CarLikeVehicle(Vehicle):
             hit = self._contact(self._now.pose)
             if hit is not None:
                 self._stop_at(0, self._now, hit)
+
+    def _build_route(self, c: CarLikeConfig) -> RouteSource:
+        r = c.route
+        if isinstance(r, ExploreRouteConfig):
+            right, left = c.steering_limits_deg
+            lock = math.radians(min(left - STRAIGHT_DEG, STRAIGHT_DEG - right))
+            return ExploreRoute(
+                r, c.wheelbase_m, c.max_speed_m_s, c.motor_time_constant_s,
+                self.footprint_rect_m, lock,
+            )  # fmt: skip
+        if isinstance(r, KeyboardRouteConfig):
+            return KeyboardRoute(r)
+        return build_route(r, c.wheelbase_m, c.max_speed_m_s, c.motor_time_constant_s)
+
+    def bind_navigation(self, inputs: NavigationInputs) -> None:
+        """The live map and range views (issue 9): for the avoidance reflex and ``explore``."""
+        self.navigation = inputs
+        if self.reflex is not None:
+            self.reflex.bind(inputs.latest_ranges)
+        if isinstance(self.route, ExploreRoute):
+            self.route.bind(inputs, lambda: self._now, self.true_pose, self.reflex)
 
     @property
     def stopped_by_collision(self) -> bool:
@@ -232,6 +280,9 @@ class CarLikeVehicle(Vehicle):
         self.controller.poll()
         for command in self.route.tick(t0, self._now.pose, self.controller):
             self.command_log.append((t0, command))
+        if self.reflex is not None:  # after the route: whatever it asked for
+            for command in self.reflex.act(t0, self._now, self.controller, self.true_pose):
+                self.command_log.append((t0, command))
         h_s = self.step_ns * 1e-9
         motion = self.drive.motion(h_s)
         kappa = motion.kappa(self.wheelbase_m, STRAIGHT_DEG)
