@@ -1,4 +1,4 @@
-"""Benchmark of the ray update kernels (``framework.beam_update.apply_beams``), one thread.
+"""Benchmark of the ray update kernels (``framework.beam_update.apply_beams``), one and two cores.
 
 Workload: the Appendix C global map (250 x 200 cells of 0.1 m), 50 seeded poses inside it
 (kept 5.5 m from the border so every beam stays in the grid), one 360-beam scan of 5 m
@@ -10,6 +10,12 @@ scan (what a pipeline does, Python overhead included), and the 50 scans as one b
 kernel alone). Cell updates are those ``apply_beams`` reports (free plus window cells).
 Each row carries the 1-minute load average before and after it (the machine is shared), and
 ``exhaustive`` rows their ratio to ``center_point`` with the same rule.
+
+Two cores (``threads=2``, spatial tiles, bit-identical grids): the one-core and two-core runs
+alternate repetition by repetition, so both see the same machine load; the row's ``ratio``
+is the median one-core time over the median two-core time, with both medians, the CPU time
+of the process per run (both threads) and the load. On a machine whose other processes keep
+both cores busy the second thread gets no core of its own, and the ratio says so.
 """
 
 from __future__ import annotations
@@ -85,6 +91,64 @@ def _time(batches: list[BeamBatch], rasterizer: str, rule: str) -> tuple[float, 
     return float(np.median(times)), float(np.min(times)), float(np.median(cpu)), updates
 
 
+def _time_two_cores(
+    batches: list[BeamBatch], rasterizer: str, rule: str
+) -> tuple[float, float, float, float, int]:
+    """``(median wall s one core, median wall s two cores, median process CPU s of each,
+    cell updates)``, repetitions of the two interleaved; the grids are checked equal."""
+    grids = {t: OccupancyGrid(GEOMETRY) for t in (1, 2)}
+    for t, grid in grids.items():  # compile or load cache, start the second thread
+        for batch in batches:
+            apply_beams(grid, batch, rasterizer=rasterizer, rule=rule, threads=t)
+    wall: dict[int, list[float]] = {1: [], 2: []}
+    cpu: dict[int, list[float]] = {1: [], 2: []}
+    updates = {1: 0, 2: 0}
+    for _ in range(REPETITIONS):
+        for t, grid in grids.items():
+            grid.reset()
+            t0, c0 = time.perf_counter(), time.process_time()
+            updates[t] = sum(
+                apply_beams(grid, b, rasterizer=rasterizer, rule=rule, threads=t) for b in batches
+            )
+            wall[t].append(time.perf_counter() - t0)
+            cpu[t].append(time.process_time() - c0)
+    if updates[1] != updates[2] or not np.array_equal(grids[1].log_odds, grids[2].log_odds):
+        raise AssertionError(f"two cores differ from one core ({rule}/{rasterizer})")
+    med = {t: float(np.median(wall[t])) for t in wall}
+    return med[1], med[2], float(np.median(cpu[1])), float(np.median(cpu[2])), updates[1]
+
+
+TWO_CORE_VARIANTS = [("bayes", "center_point"), ("bayes", "exhaustive"), ("thesis", "center_point")]
+
+
+def two_core_rows(workloads: dict[str, list[BeamBatch]], n_beams: int) -> list[dict]:
+    """Two cores against one core, same run (issue 7: at least 1.8 on the room map)."""
+    rows = []
+    for name, batches in workloads.items():
+        variants = TWO_CORE_VARIANTS if len(batches) == 1 else TWO_CORE_VARIANTS[:1]
+        for rule, rasterizer in variants:
+            load = os.getloadavg()[0]
+            one, two, cpu1, cpu2, updates = _time_two_cores(batches, rasterizer, rule)
+            rows.append(
+                {
+                    "workload": name,
+                    "variant": f"{rule}/{rasterizer} two cores",
+                    "beams_per_s": n_beams / two,
+                    "cell_updates_per_s": updates / two,
+                    "one_core_cell_updates_per_s": updates / one,
+                    "ratio": one / two,  # the two-core speed-up
+                    "seconds_median_one_core": one,
+                    "seconds_median_two_cores": two,
+                    "process_cpu_seconds_one_core": cpu1,
+                    "process_cpu_seconds_two_cores": cpu2,
+                    "cell_updates": updates,
+                    "repetitions": REPETITIONS,
+                    "load_avg_1min": [load, os.getloadavg()[0]],
+                }
+            )
+    return rows
+
+
 def run() -> list[dict]:
     """Time every rasterizer x rule on both workloads; the rows of ``results.json``."""
     scans = make_scans()
@@ -123,7 +187,7 @@ def run() -> list[dict]:
         rule, rasterizer = r["variant"].split("/")
         if rasterizer == "exhaustive":
             r["ratio"] = r["cell_updates_per_s"] / rate[(r["workload"], f"{rule}/center_point")]
-    return rows
+    return rows + two_core_rows(workloads, n_beams)
 
 
 if __name__ == "__main__":

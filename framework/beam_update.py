@@ -227,7 +227,8 @@ class TilePlan:
     """How :func:`apply_beams` will run a batch: ``threads`` (1 or 2), the cut ``split``
     (tile 0 owns columns ``ix < split``), the estimated cost of each tile and of one core
     (cell-update equivalents), the crossing beams, and the ``barriers`` (``thesis``: beams
-    whose window may straddle the cut, run on one core between two parallel sections)."""
+    whose window may straddle the cut, run on one core between two parallel sections), and
+    ``box`` (rows, then columns, half-open) the part of the grid tile 1 may write."""
 
     threads: int
     split: int
@@ -236,6 +237,7 @@ class TilePlan:
     crossing: int
     barriers: np.ndarray
     ranges: np.ndarray
+    box: tuple[int, int, int, int]
 
 
 def plan_threads(geometry: GridGeometry, beams: BeamBatch, rule: str, threads: Threads) -> TilePlan:
@@ -245,10 +247,11 @@ def plan_threads(geometry: GridGeometry, beams: BeamBatch, rule: str, threads: T
     n = len(beams)
     ranges = np.empty((n, 4), np.int64)
     density = np.empty(geometry.width + 1, np.float64)
+    box = np.zeros(4, np.int64)
     split, left, right, crossing = _k2.plan_split(
         beams.origins_m, beams.angles_rad, beams.window_start_m, beams.n_bins,
         float(geometry.origin_x_m), float(geometry.origin_y_m), float(geometry.resolution_m),
-        beams.bin_width_m, geometry.width, geometry.height, FIXED_CELLS, ranges, density,
+        beams.bin_width_m, geometry.width, geometry.height, FIXED_CELLS, ranges, density, box,
     )  # fmt: skip
     barriers = np.zeros(n, np.bool_)
     n_barriers = _k2.mark_barriers(ranges, split, barriers) if rule == "thesis" else 0
@@ -259,7 +262,10 @@ def plan_threads(geometry: GridGeometry, beams: BeamBatch, rule: str, threads: T
         sections = n_barriers + 1
         if _usable_cpus() < 2 or one / sections < AUTO_MIN_CELLS or worst > AUTO_MAX_SHARE * one:
             use = 1
-    return TilePlan(use, int(split), (left, right), one, int(crossing), barriers, ranges)
+    r0, r1, c0, c1 = (int(v) for v in box)
+    return TilePlan(
+        use, int(split), (left, right), one, int(crossing), barriers, ranges, (r0, r1, c0, c1)
+    )
 
 
 def _may_pay(beams: BeamBatch, g: GridGeometry) -> bool:
@@ -298,9 +304,43 @@ def _run_tile(args: tuple, g: GridGeometry, ranges: np.ndarray, x_lo: int, x_hi:
     return int(_k2.tile_kernel(*args, fs, ks, ranges, x_lo, x_hi, b0, b1))
 
 
+_PRIVATE = threading.local()
+
+
+def _private_grid(shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """Tile 1's grid, kept per calling thread and shape; only its bounding box is ever
+    copied in and out (pages outside it are never touched)."""
+    if getattr(_PRIVATE, "shape", None) != shape:
+        _PRIVATE.lo = np.empty(shape, np.float32)
+        _PRIVATE.obs = np.empty(shape, np.bool_)
+        _PRIVATE.shape = shape
+    return _PRIVATE.lo, _PRIVATE.obs
+
+
+def _section(args: tuple, g: GridGeometry, plan: TilePlan, b0: int, b1: int) -> int:
+    """Beams ``b0..b1`` on both tiles at once: tile 1 on the pool's thread, into a private
+    copy of its box (copied back after; tile 0 never writes there), tile 0 on this one."""
+    lo, obs = args[0], args[1]
+    r0, r1, c0, c1 = plan.box
+    if r0 >= r1 or c0 >= c1:  # tile 1 has nothing to do
+        return _run_tile(args, g, plan.ranges, -_FAR, _FAR, b0, b1)
+    plo, pobs = _private_grid(lo.shape)
+    plo[r0:r1, c0:c1] = lo[r0:r1, c0:c1]
+    pobs[r0:r1, c0:c1] = obs[r0:r1, c0:c1]
+    far_args = (plo, pobs) + args[2:]
+    far = _pool().submit(_run_tile, far_args, g, plan.ranges, plan.split, _FAR, b0, b1)
+    try:
+        total = _run_tile(args, g, plan.ranges, -_FAR, plan.split, b0, b1)
+    finally:
+        total_far = far.result()
+    lo[r0:r1, c0:c1] = plo[r0:r1, c0:c1]
+    obs[r0:r1, c0:c1] = pobs[r0:r1, c0:c1]
+    return total + total_far
+
+
 def _apply_two_tiles(args: tuple, beams: BeamBatch, g: GridGeometry, plan: TilePlan) -> int:
-    """Both tiles in parallel (tile 1 on the pool's thread, tile 0 on this one) over each
-    section between ``thesis`` barriers; every barrier beam on one core in between."""
+    """Both tiles in parallel over each section between ``thesis`` barriers; every barrier
+    beam on one core in between."""
     n = len(beams)
     cuts = np.flatnonzero(plan.barriers).tolist() + [n]
     fs, ks = _scratch(beams.masses.shape[1], beams.bin_width_m / g.resolution_m, g.width, g.height)
@@ -308,11 +348,7 @@ def _apply_two_tiles(args: tuple, beams: BeamBatch, g: GridGeometry, plan: TileP
     b0 = 0
     for cut in cuts:
         if b0 < cut:
-            far = _pool().submit(_run_tile, args, g, plan.ranges, plan.split, _FAR, b0, cut)
-            try:
-                total += _run_tile(args, g, plan.ranges, -_FAR, plan.split, b0, cut)
-            finally:
-                total += far.result()
+            total += _section(args, g, plan, b0, cut)
         if cut < n:
             one = tuple(a[cut : cut + 1] if i in _BEAM_ARGS else a for i, a in enumerate(args))
             total += int(_k.apply_beams_kernel(*one, fs, ks))

@@ -24,6 +24,11 @@ restricted to its own cells; the walk is the one-core walk, cell for cell:
 their priors), so a beam whose window may straddle the cut is a *barrier*: the caller runs
 the beams before it on both tiles, then the barrier beam on one core, then goes on. That
 keeps every cell's updates in batch order, so ``thesis`` is bit-identical too.
+
+Tile 1 works on a private copy of its part of the grid (its bounding box, copied in and
+back by the caller): the two tiles' cells share a cache line in every row at the cut (64
+cells of ``observed``, 16 of ``log_odds``), and writing those lines from two cores cost
+more than a third of the two-core CPU time (measured: 9.4 ms against 6.8 ms).
 """
 
 from __future__ import annotations
@@ -314,7 +319,7 @@ def beam_owned(target, win, post, cum, memo, bits, masses, b, n, cx, cy, dx, dy,
 
 @njit(cache=True, nogil=True, _nrt=False, error_model="numpy")
 def plan_split(origins, angles, window_start, n_bins, ox, oy, res, bin_width, width, height,
-               fixed_cells, ranges, density):  # fmt: skip
+               fixed_cells, ranges, density, box):  # fmt: skip
     """Where to cut the grid for two tiles, from a cost model of the beams.
 
     Fills ``ranges[b] = (xa, xb, wa, wb)``: conservative column ranges of beam ``b`` (origin
@@ -366,9 +371,21 @@ def plan_split(origins, angles, window_start, n_bins, ox, oy, res, bin_width, wi
         rate += density[x]
         left += rate
     crossing = 0
+    r0, r1, c1 = height, 0, split
     for b in range(angles.shape[0]):
         if ranges[b, 0] < split <= ranges[b, 1]:
             crossing += 1
+        if ranges[b, 1] >= split:
+            # rows of tile 1's part: the beam's row range, like its column range
+            cy = (origins[b, 1] - oy) / res
+            t_end = window_start[b] / res + n_bins[b] * qc
+            y0, y1 = cy, cy + t_end * math.sin(angles[b])
+            lim = float(height + 1)
+            r0 = min(r0, int(math.floor(max(-2.0, min(lim, min(y0, y1) - RANGE_TOL)))))
+            r1 = max(r1, int(math.floor(max(-2.0, min(lim, max(y0, y1) + RANGE_TOL)))) + 1)
+            c1 = max(c1, ranges[b, 1] + 1)
+    box[0], box[1] = max(r0, 0), min(r1, height)
+    box[2], box[3] = split, min(c1, width)
     return split, left, total - left, crossing
 
 

@@ -140,7 +140,8 @@ def test_every_cut_gives_the_one_core_grid(rasterizer, rule):
         barriers = np.zeros(len(batch), np.bool_)
         if rule == "thesis":
             _two_core.mark_barriers(plan.ranges, split, barriers)
-        cut = dataclasses.replace(plan, split=split, barriers=barriers)
+        box = (0, geometry.height, split, geometry.width)  # tile 1's part for this cut
+        cut = dataclasses.replace(plan, split=split, barriers=barriers, box=box)
         two = args_grid.copy()
         n_two = tiles(two, batch, rasterizer, rule, cut)
         assert_bit_identical(one, two, n_one, n_two)
