@@ -35,10 +35,11 @@ class FusionConfig(BaseModel):
         "0.0 for thesis, as Appendix C sets them to 0).",
     )
     threads: Literal[1, 2, "auto"] = Field(
-        "auto",
+        1,
         description="Cores for the beam updates: 1, 2 (two spatial tiles, bit-identical "
-        "maps) or auto (two where a view's batch is large enough to pay, see "
-        "framework.beam_update.plan_threads).",
+        "maps) or auto (two where a view's batch is large enough by a cost estimate, see "
+        "framework.beam_update.plan_threads). Default 1: on the machine measured, two cores "
+        "did not pay (bench_kernels two-core rows).",
     )
 
     def free_p(self) -> float:
