@@ -41,7 +41,13 @@ from framework.grid import GridGeometry
 from framework.planning import CostMap, PlannerConfig, build_cost_map, plan_path
 from framework.vehicles import NavigationInputs, VehicleState
 from plugins.vehicle.avoidance import RangeReflex, free_travel_m
-from plugins.vehicle.drive import DriveController
+from plugins.vehicle.drive import (
+    MOVE_V,
+    STRAIGHT_DEG,
+    DriveController,
+    dac_output,
+    speed_for_voltage,
+)
 from plugins.vehicle.frontiers import FrontierChoice, choose_frontier, cost_to_go, frontier_mask
 from plugins.vehicle.routes import PurePursuitRoute, RouteSource, WaypointsRouteConfig
 
@@ -138,6 +144,10 @@ class ExploreRoute(RouteSource):
         self.path_length_m = 0.0
         self.replans = 0
         self.goals_reached = 0
+        self.goals_abandoned = 0
+        self.guard_stops = 0
+        self._obstacles = np.empty((0, 2))
+        self._guard_rect = rect
         self.reversals = 0
         self.plan_time_s = 0.0
         self.map_path: list[tuple[float, float]] = []
@@ -183,6 +193,7 @@ class ExploreRoute(RouteSource):
         if self.follower is None:
             return out
         out += self.follower.tick(stamp_ns, pose, controller)
+        out += self._map_guard(stamp_ns, pose, controller)
         if self.follower.finished:
             self._reached()
             self.follower = None
@@ -205,7 +216,8 @@ class ExploreRoute(RouteSource):
             return []
         self._held_since = None
         self._give_up()
-        return self._start_reverse(stamp_ns, pose, controller, "held by the reflex")
+        self.follower = None
+        return self._start_reverse(pose, controller, "held by the reflex") or ["explore: held"]
 
     # -- planning -----------------------------------------------------------------------
     def _map_offset(self, pose: Pose2D) -> tuple[Pose2D, Pose2D]:
@@ -285,9 +297,11 @@ class ExploreRoute(RouteSource):
         map_pose, to_sim = self._map_offset(pose)
         self.map_path.append((map_pose.x, map_pose.y))
         cm, labels = self.cost_map()
+        self._mapped_obstacles(labels, cm.geometry, map_pose, to_sim)
         start = self._start_cell(cm, (map_pose.x, map_pose.y))
         if start is None:
-            return self._start_reverse(stamp_ns, pose, controller, "start blocked")
+            self.follower = None
+            return self._start_reverse(pose, controller, "start in an obstacle") or []
         g = cost_to_go(cm, start)
         allowed = self._frontier_allowed(cm.geometry)
         frontier = frontier_mask(labels, allowed, self.config.min_frontier_cells)
@@ -319,9 +333,10 @@ class ExploreRoute(RouteSource):
         target = follower.path.point_at(self.config.lookahead_m)
         bearing = wrap_angle(math.atan2(target[1] - pose.y, target[0] - pose.x) - pose.theta)
         if abs(bearing) > math.radians(self.config.reverse_bearing_deg):
-            self.follower = None
-            return self._start_reverse(stamp_ns, pose, controller, "path starts behind", bearing)
-        self.follower = follower
+            backing = self._start_reverse(pose, controller, "path starts behind", bearing)
+            if backing is not None:
+                return backing
+        self.follower = follower  # no room behind: turn forward, the reflex guards the front
         return []
 
     def _keep_or_choose(
@@ -341,11 +356,14 @@ class ExploreRoute(RouteSource):
             self.config.goal_radius_m, self.heading_cost,
         )  # fmt: skip
 
-    def _reached(self) -> None:
+    def _reached(self, abandoned: bool = False) -> None:
+        """Drop the frontier near the current goal from now on (reached, or abandoned)."""
         if self.choice is not None:
-            geo_xy = self._cell_xy(self.choice.frontier)
-            self.visited.append(geo_xy)
-            self.goals_reached += 1
+            self.visited.append(self._cell_xy(self.choice.frontier))
+            if abandoned:
+                self.goals_abandoned += 1
+            else:
+                self.goals_reached += 1
         self.choice = None
 
     def _give_up(self) -> None:
@@ -354,7 +372,7 @@ class ExploreRoute(RouteSource):
         n = self._give_ups.get(self.choice.frontier, 0) + 1
         self._give_ups[self.choice.frontier] = n
         if n >= 3:
-            self._reached()
+            self._reached(abandoned=True)
 
     def _cell_xy(self, cell: tuple[int, int]) -> tuple[float, float]:
         assert self.inputs is not None
@@ -362,32 +380,66 @@ class ExploreRoute(RouteSource):
         x, y = geo.cell_to_world(np.array([cell]))[0]
         return float(x), float(y)
 
+    # -- the map guard --------------------------------------------------------------------
+    def _mapped_obstacles(
+        self, labels: np.ndarray, geo: GridGeometry, map_pose: Pose2D, to_sim: Pose2D
+    ) -> None:
+        """Keep the decided-occupied cells within 4 m, in the simulation's frame."""
+        iy, ix = np.nonzero(labels == OCCUPIED)
+        pts = geo.cell_to_world(np.column_stack([ix, iy])) if len(ix) else np.empty((0, 2))
+        near = np.hypot(pts[:, 0] - map_pose.x, pts[:, 1] - map_pose.y) < 4.0
+        self._obstacles = to_sim.transform_points(pts[near])
+        half = 0.5 * geo.resolution_m  # a cell is a square about its centre
+        x0, x1, y0, y1 = self.rect
+        self._guard_rect = (x0 - half, x1 + half, y0 - half, y1 + half)
+
+    def _map_guard(self, stamp_ns: int, pose: Pose2D, controller: DriveController) -> list[str]:
+        """Stop (as the reflex would) before the footprint, swept along the current steering
+        arc, meets a cell the decided map holds occupied: the IR array looks only ahead,
+        while the front corners swing out sideways in a tight turn."""
+        if controller.speed_v <= 0 or self.state_now is None or not len(self._obstacles):
+            return []
+        state = self.state_now()
+        v = max(state.speed_m_s, 0.0)
+        level_speed = speed_for_voltage(dac_output(controller.speed_v), self.max_speed_m_s)
+        v = max(v, level_speed)
+        stop = v * (self.tau_s + 0.05) + self.config.reverse_margin_m
+        local = _relative(pose, Pose2D(0.0, 0.0, 0.0)).transform_points(self._obstacles)
+        kappa = math.tan(state.steering_rad) / self.wheelbase_m
+        free = free_travel_m(local, self._guard_rect, kappa, stop + 0.1, 0.05)
+        if free >= stop:
+            return []
+        controller.stop()
+        if self._held_since is None:
+            self._held_since = stamp_ns
+        self.guard_stops += 1
+        return [f"explore: map guard stop (free {free:.2f} m)"]
+
     # -- backing up -----------------------------------------------------------------------
     def _start_reverse(
-        self, stamp_ns: int, pose: Pose2D, controller: DriveController, why: str,
-        bearing: float | None = None,
-    ) -> list[str]:  # fmt: skip
+        self, pose: Pose2D, controller: DriveController, why: str, bearing: float | None = None
+    ) -> list[str] | None:
         """Back up with the steering at full lock away from the goal (turning the nose
-        towards it), as far as the decided map allows behind."""
-        assert self.inputs is not None
+        towards it), as far as the decided map allows behind; None if it allows < 0.1 m."""
         if bearing is None:
             bearing = self._goal_bearing(pose)
         lock = -math.copysign(self.lock_rad, bearing)  # reversing with right lock turns left
-        allowed = self._reverse_room(pose, lock) - self.reverse_coast_m()
-        self.follower = None
-        controller.stop()
+        allowed = min(
+            self._reverse_room(pose, lock) - self.reverse_coast_m(), self.config.reverse_m
+        )
         if allowed < 0.1:
-            self._give_up()
-            self._replan = True
-            return ["stop", f"explore: cannot back up ({why})"]
+            return None
+        self.follower = None
         self.reversals += 1
-        self._reverse = (min(allowed, self.config.reverse_m), pose)
-        controller.steer_to(85.0 + math.degrees(lock))
-        controller.speed_to(-2.5)
-        return [f"explore: back up {self._reverse[0]:.2f} m ({why})"]
+        self._reverse = (allowed, pose)
+        controller.stop()
+        controller.steer_to(STRAIGHT_DEG + math.degrees(lock))
+        controller.speed_to(-MOVE_V)
+        return [f"explore: back up {allowed:.2f} m ({why})"]
 
     def reverse_coast_m(self) -> float:
-        return 0.266 * self.tau_s  # the slowest level's speed times tau
+        """How far the car coasts backward after the stop key at the slowest level, m."""
+        return speed_for_voltage(dac_output(MOVE_V), self.max_speed_m_s) * self.tau_s
 
     def _goal_bearing(self, pose: Pose2D) -> float:
         if self.choice is None:
