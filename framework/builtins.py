@@ -1,9 +1,10 @@
 """The core plugin: registered through the ``gridfuse.plugins`` entry point like any other.
 
 Provides the ``global_grid`` and ``opinion_pool`` fusion strategies, the ``map``, ``band``
-and ``threshold`` decision rules, the ``static`` vehicle and the ``true_pose`` sensor
+and ``threshold`` decision rules, the ``static`` vehicle, the ``true_pose`` sensor
 (ground-truth localisation of a simulated vehicle: the pose track when dead reckoning is not
-part of the experiment).
+part of the experiment) and the ``scanner`` sensor (a simulated dense scanning rangefinder,
+``framework/sim/scanner.py``).
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from framework.fusion.opinion_pool import OpinionPoolFusion
 from framework.hookspecs import hookimpl
 from framework.observations import PoseObservation
 from framework.sensors import TOPIC_POSE, LogicalSensor, Posting, SensorConfig
+from framework.sim.scanner import ScannerSensor
 from framework.vehicles import StaticVehicle
 
 
@@ -50,6 +52,7 @@ class TruePoseSensor(LogicalSensor):
 @hookimpl
 def gridfuse_register_sensors(registry: Any) -> None:
     registry.add(TruePoseSensor)
+    registry.add(ScannerSensor)
 
 
 @hookimpl

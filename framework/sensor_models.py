@@ -76,18 +76,46 @@ class RangeSensorModel(ABC):
     def bins_for(self, range_m: float) -> tuple[float, np.ndarray]:
         """Window for one reading: (start of bin 0, metres from the sensor; masses summing to 1)."""
 
+    def fixed_window(self, ranges_m: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """``(starts, masses)`` when every reading's window has the same masses (only its
+        start moves with the reading), else None. Lets :meth:`windows` build a batch with
+        array operations instead of a call of :meth:`bins_for` per reading."""
+        return None
+
     def windows(self, ranges_m: np.ndarray) -> BeamWindows:
-        """Windows for a batch of readings (metres), zero-padded to the widest window."""
-        rows = [_clip_at_sensor(*self.bins_for(float(r)), self.bin_width_m) for r in ranges_m]
-        width = max((len(m) for _, m in rows), default=1)
-        masses = np.zeros((len(rows), width), dtype=np.float64)
-        starts = np.zeros(len(rows), dtype=np.float64)
-        n_bins = np.zeros(len(rows), dtype=np.int32)
-        for i, (start, m) in enumerate(rows):
-            starts[i] = start
-            masses[i, : len(m)] = m
-            n_bins[i] = len(m)
+        """Windows for a batch of readings (metres), zero-padded to the widest window.
+
+        Models whose masses do not depend on the reading (:meth:`fixed_window`) are done in
+        bulk; a window that starts behind the sensor is clipped as by :func:`_clip_at_sensor`.
+        """
+        r = np.asarray(ranges_m, dtype=np.float64).reshape(-1)
+        fixed = self.fixed_window(r)
+        if fixed is None:
+            return _stack([_clip_at_sensor(*self.bins_for(float(v)), self.bin_width_m) for v in r],
+                          self.bin_width_m)  # fmt: skip
+        starts, row = fixed
+        n = len(row)
+        masses = np.broadcast_to(row, (len(r), n)).copy()
+        n_bins = np.full(len(r), n, dtype=np.int32)
+        for i in np.flatnonzero(starts < 0.0):  # rare: a reading nearer than half a window
+            start, kept = _clip_at_sensor(float(starts[i]), row, self.bin_width_m)
+            starts[i], masses[i] = start, 0.0
+            masses[i, : len(kept)] = kept
+            n_bins[i] = len(kept)
         return BeamWindows(starts, masses, n_bins, self.bin_width_m)
+
+
+def _stack(rows: list[tuple[float, np.ndarray]], q: float) -> BeamWindows:
+    """Per-reading windows ``(start, masses)`` as one zero-padded :class:`BeamWindows`."""
+    width = max((len(m) for _, m in rows), default=1)
+    masses = np.zeros((len(rows), width), dtype=np.float64)
+    starts = np.zeros(len(rows), dtype=np.float64)
+    n_bins = np.zeros(len(rows), dtype=np.int32)
+    for i, (start, m) in enumerate(rows):
+        starts[i] = start
+        masses[i, : len(m)] = m
+        n_bins[i] = len(m)
+    return BeamWindows(starts, masses, n_bins, q)
 
 
 def _clip_at_sensor(start: float, masses: np.ndarray, q: float) -> tuple[float, np.ndarray]:
@@ -128,6 +156,9 @@ class HistogramRangeModel(RangeSensorModel):
         start = range_m + self.bias_m - (self.center_bin + 0.5) * self.bin_width_m
         return start, self.masses
 
+    def fixed_window(self, ranges_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return ranges_m + self.bias_m - (self.center_bin + 0.5) * self.bin_width_m, self.masses
+
 
 class GaussianRangeModel(RangeSensorModel):
     """Gaussian surface pdf (Appendix A, eq. 3.20) in bins of ``bin_width_m`` centred on the
@@ -162,6 +193,14 @@ class GaussianRangeModel(RangeSensorModel):
         m = gaussian_bins(edges, range_m, sigma)
         return start, m / m.sum()
 
+    def fixed_window(self, ranges_m: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """A constant sigma gives every reading the same masses (computed once, at 0 m:
+        equal to each reading's own to rounding, ~1e-16)."""
+        if self.sigma_per_m != 0.0 or self.sigma_per_m2 != 0.0:
+            return None
+        start0, masses = self.bins_for(0.0)
+        return ranges_m + start0, masses
+
 
 class SegmentedRangeModel(RangeSensorModel):
     """A model per range interval (3.4.5): segment ``i`` serves readings in
@@ -187,3 +226,19 @@ class SegmentedRangeModel(RangeSensorModel):
 
     def bins_for(self, range_m: float) -> tuple[float, np.ndarray]:
         return self.models[self.segment_for(range_m)].bins_for(range_m)
+
+    def windows(self, ranges_m: np.ndarray) -> BeamWindows:
+        """Each segment's readings through its own model's :meth:`windows` (in bulk where
+        that model can), merged back in reading order."""
+        r = np.asarray(ranges_m, dtype=np.float64).reshape(-1)
+        seg = np.minimum(np.searchsorted(self.upper_m, r, side="left"), len(self.models) - 1)
+        parts = {int(k): self.models[int(k)].windows(r[seg == k]) for k in np.unique(seg)}
+        width = max((w.masses.shape[1] for w in parts.values()), default=1)
+        masses = np.zeros((len(r), width), dtype=np.float64)
+        starts = np.zeros(len(r), dtype=np.float64)
+        n_bins = np.zeros(len(r), dtype=np.int32)
+        for k, w in parts.items():
+            sel = seg == k
+            starts[sel], n_bins[sel] = w.window_start_m, w.n_bins
+            masses[sel, : w.masses.shape[1]] = w.masses
+        return BeamWindows(starts, masses, n_bins, self.bin_width_m)

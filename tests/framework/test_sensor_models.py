@@ -90,3 +90,42 @@ def test_configs_build_models_with_the_grid_step_as_default_q():
     )
     model = build_sensor_model(seg, 0.1)
     assert isinstance(model, SegmentedRangeModel) and model.upper_m == [1.5, 3.0]
+
+
+def _one_by_one(model, ranges):
+    """Windows the slow way: one ``bins_for`` and clip per reading."""
+    from framework.sensor_models import _clip_at_sensor, _stack
+
+    rows = [_clip_at_sensor(*model.bins_for(float(r)), model.bin_width_m) for r in ranges]
+    return _stack(rows, model.bin_width_m)
+
+
+def test_bulk_windows_equal_the_per_reading_windows():
+    from framework.sensor_models import (
+        GaussianRangeModel,
+        HistogramRangeModel,
+        SegmentedRangeModel,
+    )
+    from plugins.ir_pentax.models import pentax_segmented_model
+
+    rng = np.random.default_rng(4)
+    ranges = np.concatenate([rng.uniform(0.0, 6.0, 400), [0.0, 0.01, 0.05, 0.149, 1.5, 3.0, 4.0]])
+    models = [
+        HistogramRangeModel([0.1, 0.2, 0.4, 0.2, 0.1], 0.1, bias_m=0.03),
+        HistogramRangeModel([0.5, 0.3, 0.2], 0.05, center_bin=0),
+        GaussianRangeModel(0.02, 0.1),
+        GaussianRangeModel(0.0, 0.1),
+        GaussianRangeModel(0.01, 0.1, sigma_per_m2=0.005),  # sigma varies: per reading
+        pentax_segmented_model(0.1),
+        SegmentedRangeModel(
+            [1.0, 2.0], [GaussianRangeModel(0.05, 0.1), HistogramRangeModel([0.25, 0.5, 0.25], 0.1)]
+        ),
+    ]
+    for model in models:
+        bulk, slow = model.windows(ranges), _one_by_one(model, ranges)
+        np.testing.assert_array_equal(bulk.n_bins, slow.n_bins)
+        np.testing.assert_allclose(bulk.window_start_m, slow.window_start_m, rtol=0, atol=1e-12)
+        width = max(bulk.masses.shape[1], slow.masses.shape[1])
+        a, b = (np.pad(m, ((0, 0), (0, width - m.shape[1]))) for m in (bulk.masses, slow.masses))
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
+    assert (models[0].windows(ranges).window_start_m >= 0).all()  # clipped at the sensor

@@ -1,0 +1,56 @@
+# A dense sensor in the room (issue 7): the car-like vehicle of room.yaml on the same loop,
+# dead reckoning from its encoders, and a simulated scanning rangefinder of 360 beams at
+# 10 Hz (5 m, 2 cm noise) in place of the IR array: 36,000 beams a simulated second, to
+# measure the whole pipeline under load (benchmarks/bench_scanner.py).
+name: scanner
+description: "A 360-beam scanning rangefinder at 10 Hz in the room, with odometry"
+world: worlds/room.yaml
+
+grid:
+  resolution_m: 0.1
+  width_cells: 250            # 25 x 20 m, as Appendix C's global map
+  height_cells: 200
+  origin_m: [0.0, 0.0]
+
+vehicle:
+  kind: car_like
+  start_pose: [12.5, 8.25, 0.0]
+  route:
+    kind: waypoints           # a loop of radius 1.75 m around the room's centre
+    points_m: [[13.17, 8.383], [13.737, 8.763], [14.117, 9.33], [14.25, 10.0],
+               [14.117, 10.67], [13.737, 11.237], [13.17, 11.617], [12.5, 11.75],
+               [11.83, 11.617], [11.263, 11.237], [10.883, 10.67], [10.75, 10.0],
+               [10.883, 9.33], [11.263, 8.763], [11.83, 8.383], [12.5, 8.25]]
+    speed_m_s: 0.3
+    lookahead_m: 1.0
+    loop: true
+
+sensors:
+  - {name: wheel, kind: wheel_encoder, period_s: 0.02}
+  - {name: steer, kind: steering_pot, period_s: 0.02}
+  - {name: odo, kind: odometry, start: true_pose}
+  - name: scan
+    kind: scanner
+    period_s: 0.1
+    beams: 360
+    max_range_m: 5.0
+    noise_sigma_m: 0.02
+
+fusion:
+  kind: global_grid
+  rasterizer: center_point
+  rule: bayes
+
+decision:
+  kind: threshold
+  threshold: 0.6
+
+run:
+  duration_s: 45.0            # one loop (about 37 s) and a little: drift grows with every turn
+  seed: 0
+
+recording:                    # a step is 20 ms here (the encoders' period)
+  maps_every_n_steps: 50      # maps every simulated second
+  objects_every_n_maps: 5     # objects every 5 s (~25 ms each to find)
+  local_map_every_n_steps: 10 # the operator's local map every 0.2 s
+  depth_of_view_m: 5.0        # fig. 3.27: 3 or 5 m ahead
