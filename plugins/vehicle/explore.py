@@ -88,7 +88,8 @@ class ExploreRouteConfig(BaseModel):
         0.15, ge=0, description="Clearance kept from occupied cells behind, metres."
     )
     planner: PlannerConfig = Field(
-        default_factory=PlannerConfig, description="Cost map and smoothing (framework.planning)."
+        default_factory=lambda: PlannerConfig.model_validate({}),
+        description="Cost map and smoothing (framework.planning).",
     )
 
 
@@ -322,12 +323,13 @@ class ExploreRoute(RouteSource):
             self._replan = True
             return []
         self._record_plan(stamp_ns, result.waypoints_m, goal_xy)
-        sim_points = [tuple(map(float, p)) for p in to_sim.transform_points(np.array(points))]
+        sim_points = [(float(x), float(y)) for x, y in to_sim.transform_points(np.array(points))]
         route = WaypointsRouteConfig(
             kind="waypoints",
-            points_m=sim_points,  # type: ignore[arg-type]
+            points_m=sim_points,
             speed_m_s=self.config.speed_m_s,
             lookahead_m=self.config.lookahead_m,
+            loop=False,
         )
         follower = PurePursuitRoute(route, self.wheelbase_m, self.max_speed_m_s, self.tau_s)
         target = follower.path.point_at(self.config.lookahead_m)

@@ -1,0 +1,137 @@
+"""The ``explore`` route on hand-made decided maps (issue 9 item 3): it goes to the nearest
+reachable frontier, keeps its goal, backs up when the path starts behind, stops when no
+reachable frontier is left or the time is up; the configuration."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from pydantic import ValidationError
+
+from framework.decisions import EMPTY, OCCUPIED, UNKNOWN
+from framework.geometry import Pose2D
+from framework.grid import GridGeometry, OccupancyGrid
+from framework.observations import RangeObservation
+from framework.vehicles import NavigationInputs, VehicleState
+from plugins.vehicle.drive import DriveController, SimulatedDrive
+from plugins.vehicle.explore import ExploreRoute, ExploreRouteConfig
+from plugins.vehicle.kinematics import footprint_rect
+from plugins.vehicle.sim_vehicle import CarLikeConfig
+
+GEO = GridGeometry(0.1, 100, 60)  # 10 x 6 m
+
+
+class _World:
+    """Decided map, views and poses handed to the route as NavigationInputs."""
+
+    def __init__(self, labels: np.ndarray, pose: Pose2D) -> None:
+        self.grid = OccupancyGrid(GEO)
+        self.labels = labels
+        self.pose = pose
+        self.view_ns = 0
+
+    def inputs(self) -> NavigationInputs:
+        return NavigationInputs(
+            lambda: (self.grid, self.labels),
+            lambda name: RangeObservation(self.view_ns, name),
+            lambda: (0, self.pose),
+        )
+
+
+def _route(world: _World, **cfg) -> tuple[ExploreRoute, DriveController]:
+    config = ExploreRouteConfig.model_validate({"kind": "explore", **cfg})
+    route = ExploreRoute(config, 0.9, 0.5, 0.3, footprint_rect(1.3, 0.72, 0.2), math.radians(30))
+    route.bind(world.inputs(), lambda: VehicleState(0, world.pose), lambda t: world.pose, None)
+    return route, DriveController(SimulatedDrive())
+
+
+def _known_west(x_known_m: float) -> np.ndarray:
+    """Empty up to ``x_known_m``, unknown beyond; walls round the 10 x 6 m map's edge."""
+    lab = np.full(GEO.shape, UNKNOWN, np.uint8)
+    lab[:, : int(x_known_m / 0.1)] = EMPTY
+    lab[[0, -1], :] = OCCUPIED
+    lab[:, [0, -1]] = OCCUPIED
+    return lab
+
+
+def test_it_drives_to_the_frontier_ahead_and_keeps_its_goal():
+    world = _World(_known_west(6.0), Pose2D(2.0, 3.0, 0.0))
+    route, ctl = _route(world)
+    out = route.tick(0, world.pose, ctl)
+    assert route.follower is not None and route.choice is not None
+    assert route.choice.frontier[0] == 59  # the last known column
+    assert any(c.startswith("speed_to") for c in out) and ctl.speed_v > 0
+    first = route.choice
+    world.view_ns = 300_000_000  # a new view: replan, same goal while its frontier lasts
+    route.tick(300_000_000, world.pose, ctl)
+    assert route.choice.goal == first.goal and route.replans == 2
+
+
+def test_a_path_that_starts_behind_is_begun_by_backing_up():
+    world = _World(_known_west(6.0), Pose2D(4.0, 3.0, math.pi))  # facing west, frontier east
+    route, ctl = _route(world)
+    out = route.tick(0, world.pose, ctl)
+    assert out and out[0].startswith("explore: back up")
+    assert ctl.speed_v == -2.5 and route.reversals == 1
+
+
+def test_no_room_behind_means_turning_forward():
+    lab = _known_west(6.0)
+    lab[20:41, 45] = OCCUPIED  # a wall 0.3 m behind the rear bumper (x = 4.2, facing west)
+    world = _World(lab, Pose2D(4.0, 3.0, math.pi))
+    route, ctl = _route(world)
+    route.tick(0, world.pose, ctl)
+    assert route.reversals == 0 and route.follower is not None
+    assert route._reverse_room(world.pose, math.radians(30)) < 0.2
+
+
+def test_it_stops_when_no_reachable_frontier_is_left():
+    lab = _known_west(6.0)
+    lab[:, 50] = OCCUPIED  # the frontier behind a wall: unreachable
+    world = _World(lab, Pose2D(2.0, 3.0, 0.0))
+    route, ctl = _route(world)
+    out = route.tick(0, world.pose, ctl)
+    assert route.finished and route.finish_reason == "no reachable frontier"
+    assert out[-1] == "explore: done (no reachable frontier)" and ctl.speed_v == 0.0
+
+
+def test_frontiers_outside_the_bounds_do_not_count_and_the_time_limit_ends_it():
+    world = _World(_known_west(6.0), Pose2D(2.0, 3.0, 0.0))
+    route, ctl = _route(world, bounds_m=(0.0, 0.0, 5.0, 6.0))
+    route.tick(0, world.pose, ctl)
+    assert route.finish_reason == "no reachable frontier"
+    route, ctl = _route(_World(_known_west(6.0), Pose2D(2.0, 3.0, 0.0)), time_limit_s=1.0)
+    route.tick(0, world.pose, ctl)
+    assert not route.finished
+    route.tick(1_000_000_000, world.pose, ctl)
+    assert route.finish_reason == "time limit"
+
+
+def test_configuration():
+    base = {"kind": "car_like"}
+    assert CarLikeConfig.model_validate(base).avoidance is None  # off unless configured
+    cfg = CarLikeConfig.model_validate(
+        {**base, "route": {"kind": "explore"}, "avoidance": {"margin_m": 0.2}}
+    )
+    assert isinstance(cfg.route, ExploreRouteConfig) and cfg.avoidance.margin_m == 0.2
+    with pytest.raises(ValidationError, match="speed_m_s"):
+        CarLikeConfig.model_validate({**base, "route": {"kind": "explore", "speed_m_s": 0.9}})
+    with pytest.raises(ValidationError):
+        CarLikeConfig.model_validate({**base, "avoidance": {"margin": 0.2}})
+
+
+def test_navigation_rows_are_recorded_at_their_stamp_and_the_time_is_put_back(tmp_path):
+    from framework.recording import Recorder
+    from framework.recording_readback import read_entity_rows
+
+    rrd = tmp_path / "nav.rrd"
+    with Recorder("t", path=rrd) as rec:
+        rec.set_time(5_000)
+        pts = np.array([[0.0, 0.0], [1.0, 0.5]])
+        rec.log_navigation(7_000, plan_m=pts, goal_m=pts[-1], frontier_m=pts, path_m=pts)
+        assert rec._now_ns == 5_000
+        rec.log_navigation(8_000, path_m=pts)
+    for leaf, rows in (("plan", 1), ("goal", 1), ("frontier", 1), ("path", 2)):
+        assert read_entity_rows(rrd, f"world/navigation/{leaf}") == rows
