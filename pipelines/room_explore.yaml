@@ -23,7 +23,7 @@ vehicle:
     speed_m_s: 0.3
     lookahead_m: 0.8
     bounds_m: [9.4, 7.3, 15.6, 12.7]   # the room's inside: the door leads out into the world
-    time_limit_s: 240.0
+    time_limit_s: 120.0
   avoidance:
     sensor: ir
     margin_m: 0.15
@@ -48,7 +48,7 @@ decision:
   threshold: 0.6
 
 run:
-  duration_s: 245.0
+  duration_s: 125.0
   seed: 0
 
 recording:

@@ -35,12 +35,11 @@ from typing import Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from framework.decisions import OCCUPIED
 from framework.geometry import Pose2D, wrap_angle
 from framework.grid import GridGeometry
 from framework.planning import CostMap, PlannerConfig, build_cost_map, plan_path
 from framework.vehicles import NavigationInputs, VehicleState
-from plugins.vehicle.avoidance import RangeReflex, free_travel_m
+from plugins.vehicle.avoidance import RangeReflex
 from plugins.vehicle.drive import (
     MOVE_V,
     STRAIGHT_DEG,
@@ -49,9 +48,11 @@ from plugins.vehicle.drive import (
     speed_for_voltage,
 )
 from plugins.vehicle.frontiers import FrontierChoice, choose_frontier, cost_to_go, frontier_mask
+from plugins.vehicle.map_guard import MapGuard
 from plugins.vehicle.routes import PurePursuitRoute, RouteSource, WaypointsRouteConfig
 
 _STRICT = ConfigDict(extra="forbid", allow_inf_nan=False)
+REACTION_S = 0.05  # the map guard's latency allowance, as the reflex's default
 
 
 class ExploreRouteConfig(BaseModel):
@@ -84,8 +85,11 @@ class ExploreRouteConfig(BaseModel):
     )
     stuck_s: float = Field(1.5, gt=0, description="Back up after the reflex held it this long.")
     reverse_m: float = Field(0.8, gt=0, description="Longest backing-up manoeuvre, metres.")
-    reverse_margin_m: float = Field(
-        0.15, ge=0, description="Clearance kept from occupied cells behind, metres."
+    map_margin_m: float = Field(
+        0.15,
+        ge=0,
+        description="Clearance kept from decided-occupied cells by the map guard "
+        "(ahead, in turns) and when backing up, metres.",
     )
     planner: PlannerConfig = Field(
         default_factory=lambda: PlannerConfig.model_validate({}),
@@ -147,8 +151,7 @@ class ExploreRoute(RouteSource):
         self.goals_reached = 0
         self.goals_abandoned = 0
         self.guard_stops = 0
-        self._obstacles = np.empty((0, 2))
-        self._guard_rect = rect
+        self.guard = MapGuard(rect, wheelbase_m, config.map_margin_m)
         self.reversals = 0
         self.plan_time_s = 0.0
         self.map_path: list[tuple[float, float]] = []
@@ -298,7 +301,7 @@ class ExploreRoute(RouteSource):
         map_pose, to_sim = self._map_offset(pose)
         self.map_path.append((map_pose.x, map_pose.y))
         cm, labels = self.cost_map()
-        self._mapped_obstacles(labels, cm.geometry, map_pose, to_sim)
+        self.guard.update(labels, cm.geometry, map_pose, to_sim)
         start = self._start_cell(cm, (map_pose.x, map_pose.y))
         if start is None:
             self.follower = None
@@ -383,33 +386,17 @@ class ExploreRoute(RouteSource):
         return float(x), float(y)
 
     # -- the map guard --------------------------------------------------------------------
-    def _mapped_obstacles(
-        self, labels: np.ndarray, geo: GridGeometry, map_pose: Pose2D, to_sim: Pose2D
-    ) -> None:
-        """Keep the decided-occupied cells within 4 m, in the simulation's frame."""
-        iy, ix = np.nonzero(labels == OCCUPIED)
-        pts = geo.cell_to_world(np.column_stack([ix, iy])) if len(ix) else np.empty((0, 2))
-        near = np.hypot(pts[:, 0] - map_pose.x, pts[:, 1] - map_pose.y) < 4.0
-        self._obstacles = to_sim.transform_points(pts[near])
-        half = 0.5 * geo.resolution_m  # a cell is a square about its centre
-        x0, x1, y0, y1 = self.rect
-        self._guard_rect = (x0 - half, x1 + half, y0 - half, y1 + half)
-
     def _map_guard(self, stamp_ns: int, pose: Pose2D, controller: DriveController) -> list[str]:
         """Stop (as the reflex would) before the footprint, swept along the current steering
         arc, meets a cell the decided map holds occupied: the IR array looks only ahead,
         while the front corners swing out sideways in a tight turn."""
-        if controller.speed_v <= 0 or self.state_now is None or not len(self._obstacles):
+        if controller.speed_v <= 0 or self.state_now is None:
             return []
         state = self.state_now()
-        v = max(state.speed_m_s, 0.0)
         level_speed = speed_for_voltage(dac_output(controller.speed_v), self.max_speed_m_s)
-        v = max(v, level_speed)
-        stop = v * (self.tau_s + 0.05) + self.config.reverse_margin_m
-        local = _relative(pose, Pose2D(0.0, 0.0, 0.0)).transform_points(self._obstacles)
-        kappa = math.tan(state.steering_rad) / self.wheelbase_m
-        free = free_travel_m(local, self._guard_rect, kappa, stop + 0.1, 0.05)
-        if free >= stop:
+        v = max(state.speed_m_s, level_speed)
+        free = self.guard.must_stop(pose, state.steering_rad, v * (self.tau_s + REACTION_S))
+        if free is None:
             return []
         controller.stop()
         if self._held_since is None:
@@ -426,9 +413,9 @@ class ExploreRoute(RouteSource):
         if bearing is None:
             bearing = self._goal_bearing(pose)
         lock = -math.copysign(self.lock_rad, bearing)  # reversing with right lock turns left
-        allowed = min(
-            self._reverse_room(pose, lock) - self.reverse_coast_m(), self.config.reverse_m
-        )
+        coast = self.reverse_coast_m()
+        room = self.guard.backward_room_m(pose, lock, self.config.reverse_m + coast + 0.1)
+        allowed = min(room - coast, self.config.reverse_m)
         if allowed < 0.1:
             return None
         self.follower = None
@@ -449,27 +436,6 @@ class ExploreRoute(RouteSource):
         map_pose, to_sim = self._map_offset(pose)
         gx, gy = to_sim.transform_points(np.array([self._cell_xy(self.choice.goal)]))[0]
         return wrap_angle(math.atan2(gy - pose.y, gx - pose.x) - pose.theta)
-
-    def _reverse_room(self, pose: Pose2D, lock_rad: float) -> float:
-        """How far (m) the car can back up, straight or at ``lock_rad``, before the
-        footprint (plus ``reverse_margin_m``) meets a decided-occupied cell."""
-        assert self.inputs is not None
-        grid, labels = self.inputs.decided_map()
-        map_pose, _ = self._map_offset(pose)
-        geo = grid.geometry
-        iy, ix = np.nonzero(labels == OCCUPIED)
-        pts = geo.cell_to_world(np.column_stack([ix, iy])) if len(ix) else np.empty((0, 2))
-        near = np.hypot(pts[:, 0] - map_pose.x, pts[:, 1] - map_pose.y) < 3.0
-        local = _relative(map_pose, Pose2D(0, 0, 0))  # world -> vehicle
-        p = local.transform_points(pts[near])
-        m = self.config.reverse_margin_m + 0.5 * geo.resolution_m
-        x0, x1, y0, y1 = self.rect
-        rect = (x0 - m, x1, y0 - m, y1 + m)
-        reach = self.config.reverse_m + self.reverse_coast_m() + 0.1
-        return min(
-            free_travel_m(p, rect, math.tan(k) / self.wheelbase_m, -reach, 0.05)
-            for k in (0.0, lock_rad)
-        )
 
     def _reversing(self, stamp_ns: int, pose: Pose2D, controller: DriveController) -> list[str]:
         assert self._reverse is not None

@@ -84,7 +84,7 @@ def test_no_room_behind_means_turning_forward():
     route, ctl = _route(world)
     route.tick(0, world.pose, ctl)
     assert route.reversals == 0 and route.follower is not None
-    assert route._reverse_room(world.pose, math.radians(30)) < 0.2
+    assert route.guard.backward_room_m(world.pose, math.radians(30), 1.0) < 0.2
 
 
 def test_it_stops_when_no_reachable_frontier_is_left():
