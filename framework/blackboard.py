@@ -57,22 +57,68 @@ class DropReason(StrEnum):
     UNKNOWN_TOPIC = "unknown_topic"
 
 
+UNIT_OBSERVATIONS, UNIT_RAYS, UNIT_READINGS = "observations", "rays", "readings"
+
+REASON_UNITS: dict[str, str] = {
+    # whole observations: the blackboard, the pose track, the runner's boundary and health
+    **{r: UNIT_OBSERVATIONS for r in (
+        "late", "duplicate", "overflow", "unknown_topic", "out_of_order", "no_pose",
+        "no_pose_overflow", "invalid_observation", "invalid_value", "stale_sensor",
+        "zero_stamp", "future_stamp",
+    )},
+    # rays of a sensor view handed to the fusion
+    **{r: UNIT_RAYS for r in ("no_return", "invalid_range", "no_sensor_model")},
+}  # fmt: skip
+"""The unit each framework drop reason counts in; any other reason (a sensor's own:
+``no_echo``, ``scan_failed``, ``counter_jump``, ...) counts readings unless ``add`` names
+its unit. See README "Command line" for the identity that holds per unit."""
+
+
 class DropCounter:
     """Counts of dropped data keyed by ``(source, reason)``; reasons are plain strings.
 
     Shared across the pipeline (blackboard, pose track, fusion) so that every drop of a run
-    is reported in one place.
+    is reported in one place. Each reason counts in one unit (:data:`REASON_UNITS`:
+    observations, rays or readings), fixed the first time it is used.
     """
 
     def __init__(self) -> None:
         self._counts: Counter[tuple[str, str]] = Counter()
+        self._units: dict[str, str] = {}
+        self._new_keys: list[tuple[str, str]] = []
 
-    def add(self, source: str, reason: str, n: int = 1) -> None:
-        """Count ``n`` (>= 0) items from ``source`` dropped for ``reason``."""
+    def add(self, source: str, reason: str, n: int = 1, unit: str | None = None) -> None:
+        """Count ``n`` (>= 0) items from ``source`` dropped for ``reason``; ``unit``: what an
+        item is (default: :data:`REASON_UNITS`, else readings). A reason keeps one unit."""
         if n < 0:
             raise ValueError(f"drop count must be >= 0, got {n}")
+        reason = str(reason)
+        known = self._units.get(reason)
+        if known is None:
+            known = self._units[reason] = unit or REASON_UNITS.get(reason, UNIT_READINGS)
+        elif unit is not None and unit != known:
+            raise ValueError(f"drop reason {reason!r} counts {known}, not {unit}")
         if n:
-            self._counts[(str(source), str(reason))] += n
+            key = (str(source), reason)
+            if key not in self._counts:
+                self._new_keys.append(key)
+            self._counts[key] += n
+
+    def take_new_keys(self) -> list[tuple[str, str]]:
+        """``(source, reason)`` pairs first counted since the last call (reported once)."""
+        new, self._new_keys = self._new_keys, []
+        return new
+
+    def unit_of(self, reason: str) -> str:
+        """The unit ``reason`` counts in."""
+        return self._units.get(reason) or REASON_UNITS.get(reason, UNIT_READINGS)
+
+    def by_unit(self) -> dict[str, dict[str, dict[str, int]]]:
+        """Drops per unit, then per source, then per reason (all sorted)."""
+        out: dict[str, dict[str, dict[str, int]]] = {}
+        for (s, r), n in sorted(self._counts.items()):
+            out.setdefault(self.unit_of(r), {}).setdefault(s, {})[r] = n
+        return dict(sorted(out.items()))
 
     def count(self, *, source: str | None = None, reason: str | None = None) -> int:
         """Drops matching ``source`` and/or ``reason`` (``None`` matches any)."""

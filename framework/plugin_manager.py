@@ -11,6 +11,7 @@ claim one kind, the later one is the one reported. In strict mode
 from __future__ import annotations
 
 import importlib.metadata
+import traceback
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import Any
@@ -31,6 +32,7 @@ class PluginLoadError(RuntimeError):
 class PluginFailure:
     name: str
     error: str
+    traceback: str = ""  # where it failed, for the report (the plugin's own frames)
 
     def __str__(self) -> str:
         return f"plugin {self.name!r} failed to load: {self.error}"
@@ -53,7 +55,8 @@ def _entry_points() -> Iterable[importlib.metadata.EntryPoint]:
 
 
 def _fail(failures: list[PluginFailure], strict: bool, name: str, exc: BaseException) -> None:
-    failure = PluginFailure(name, f"{type(exc).__name__}: {exc}")
+    tb = "".join(traceback.format_exception(exc))
+    failure = PluginFailure(name, f"{type(exc).__name__}: {exc}", tb)
     if strict:
         raise PluginLoadError(str(failure)) from exc
     failures.append(failure)

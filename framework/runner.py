@@ -5,6 +5,7 @@ recorded. See :func:`run_pipeline`."""
 from __future__ import annotations
 
 import heapq
+import json
 import sys
 import threading
 import time
@@ -14,12 +15,15 @@ from typing import TextIO
 
 import numpy as np
 
+from framework.accounting import AccountingError, Ledger
 from framework.assembly import Assembly
 from framework.beam_update import warm_up
 from framework.blackboard import Blackboard, DropReason
+from framework.boundary import Boundary
 from framework.clock import SimulatedClock, WallClock
 from framework.geometry import Pose2D
 from framework.grid import OccupancyGrid
+from framework.health import MOVING_SPEED_M_S, FaultPolicy, HealthMonitor
 from framework.metrics import RadialProfile, radial_profile
 from framework.objects import find_objects
 from framework.observations import (
@@ -52,7 +56,13 @@ class _Counters:
 class Runner:
     """Runs an :class:`Assembly` once. Build it, call :meth:`run`, read the summary."""
 
-    def __init__(self, asm: Assembly, recorder: Recorder, progress: TextIO | None = None) -> None:
+    def __init__(
+        self,
+        asm: Assembly,
+        recorder: Recorder,
+        progress: TextIO | None = None,
+        policy: FaultPolicy | None = None,
+    ) -> None:
         self.asm = asm
         self.rec = recorder
         self.progress = progress
@@ -66,9 +76,20 @@ class Runner:
         )
         for topic in self._topics():
             self.board.add_topic(topic)
-        self.poses = PoseTrack(max_extrapolation_ns=seconds_to_ns(run.pose_hold_s), drops=asm.drops)
+        # pose rejections are counted by the runner, under the pose's own source
+        self.poses = PoseTrack(max_extrapolation_ns=seconds_to_ns(run.pose_hold_s))
         self.counters = _Counters()
         self.events: list[str] = []
+        self.policy = policy or FaultPolicy()
+        if self.policy.wall_budget is None:
+            self.policy.wall_budget = run.clock == "wall"
+        self.ledger = Ledger(asm.drops)
+        self.health = HealthMonitor(asm.sensors, self.policy)
+        self.boundary = Boundary(
+            self.ledger, asm.drops, self._boundary_event, self.policy.future_tolerance_ns
+        )
+        self.accounting_errors: list[str] = []
+        self._last_fused_ns: int | None = None
         self.startup_s = 0.0
         self._parked: deque[RangeObservation] = deque()  # views waiting for their pose
         self._objects_logged = True  # the last maps recorded came with their objects
@@ -120,9 +141,13 @@ class Runner:
             self._vehicle_events(stamp)
             while schedule and schedule[0][0] == stamp:
                 _, order, sensor = heapq.heappop(schedule)
-                self._post_all(sensor.poll(stamp))
+                if not self.health.enabled(sensor.name):
+                    continue  # disabled: never polled again
+                self._post_from(sensor.name, self.health.poll(sensor, stamp))
                 heapq.heappush(schedule, (stamp + sensor.period_ns, order, sensor))  # type: ignore[operator]
+            self.health.check(stamp)
             self._deliver(self.board.release(self._watermark(stamp)))
+            self._log_events(stamp)
             self.counters.steps += 1
             if self.rec.enabled:
                 self._record_step(stamp)
@@ -141,6 +166,14 @@ class Runner:
     def _watermark(self, now_ns: int) -> int:
         return now_ns - self.board.latency_ns
 
+    def _post_from(self, sensor: str, result: object) -> None:
+        """What ``sensor`` returned, through the boundary (framework/boundary.py)."""
+        now = self.clock.now_ns
+        postings = self.boundary.admit(sensor, result, now)
+        for _, obs in postings:
+            self.health.observed(sensor, obs.stamp_ns, now)
+        self._post_all(postings)  # type: ignore[arg-type]
+
     def _post_all(self, postings: list[tuple[str, object]]) -> None:
         for topic, obs in postings:
             if topic == TOPIC_POSE and isinstance(obs, PoseObservation):
@@ -153,15 +186,24 @@ class Runner:
         (it refuses and counts duplicate and out-of-order poses), so that views waiting
         for a pose can be registered as soon as one arrives."""
         self.counters.seen(TOPIC_POSE, obs.source)
+        last = self.poses.last_stamp
         if not self.poses.add(obs.stamp_ns, obs.pose, obs.covariance):
+            reason = "duplicate" if obs.stamp_ns == last else "out_of_order"
+            self.asm.drops.add(obs.source, reason)
             return
+        self.ledger.deliver(obs.source)
         self.rec.set_time(obs.stamp_ns)
         self.rec.log_vehicle_pose(
             obs.pose, self.asm.vehicle.footprint_m, self.asm.vehicle.footprint_center_m
         )
-        for consumer in self._consumers.get(TOPIC_POSE, []):
-            self._post_all(consumer.consume(TOPIC_POSE, obs))
+        self._hand_to_consumers(TOPIC_POSE, obs)
         self._fuse_parked()
+
+    def _hand_to_consumers(self, topic: str, obs: object) -> None:
+        for consumer in self._consumers.get(topic, []):
+            if self.health.enabled(consumer.name):
+                result = self.health.consume(consumer, topic, obs, self.clock.now_ns)
+                self._post_from(consumer.name, result)
 
     def _deliver(self, released: list[tuple[str, object]]) -> None:
         while released:
@@ -169,14 +211,17 @@ class Runner:
                 self.counters.seen(topic, obs.source)  # type: ignore[attr-defined]
                 self.rec.set_time(obs.stamp_ns)  # type: ignore[attr-defined]
                 if topic == TOPIC_RANGE and isinstance(obs, RangeObservation):
+                    if self.health.is_stale(obs.source):
+                        self.asm.drops.add(obs.source, "stale_sensor")
+                        continue  # left out of the fusion (and of its consumers)
                     self._parked.append(obs)
                     self._latest_ranges[obs.source] = obs
                     self._fuse_parked()
-                elif topic == TOPIC_RAW and isinstance(obs, RawReading):
-                    if self.asm.config.recording.raw:
-                        self.rec.log_raw(obs.source, obs.values)
-                for consumer in self._consumers.get(topic, []):
-                    self._post_all(consumer.consume(topic, obs))  # type: ignore[arg-type]
+                else:
+                    self.ledger.deliver(obs.source)  # type: ignore[attr-defined]
+                    if topic == TOPIC_RAW and isinstance(obs, RawReading):
+                        self._raw(obs)
+                self._hand_to_consumers(topic, obs)
             # observations posted by consumers are released in the same step
             released = self.board.release(self._watermark(self.clock.now_ns))
 
@@ -193,17 +238,29 @@ class Runner:
                 and obs.stamp_ns < self.poses.first_stamp - self.poses.max_extrapolation_ns
             ):
                 parked.popleft()
-                self.asm.drops.add(obs.source, DropReason.NO_POSE.value, max(obs.n_beams, 1))
+                self.asm.drops.add(obs.source, DropReason.NO_POSE.value)
             else:
                 break
         while len(parked) > self.board.max_buffer:
             obs = parked.popleft()
-            self.asm.drops.add(obs.source, "no_pose_overflow", max(obs.n_beams, 1))
+            self.asm.drops.add(obs.source, "no_pose_overflow")
+
+    def _raw(self, obs: RawReading) -> None:
+        if self.asm.config.recording.raw:
+            self.rec.log_raw(obs.source, obs.values)
+        moving = abs(self.asm.vehicle.state(obs.stamp_ns).speed_m_s) > MOVING_SPEED_M_S
+        self.health.raw(obs.source, obs.values, moving, obs.stamp_ns)
 
     def _fuse(self, obs: RangeObservation) -> None:
+        if self._last_fused_ns is not None and obs.stamp_ns < self._last_fused_ns:
+            self.asm.drops.add(obs.source, "out_of_order")  # a guard: never seen so far
+            return
+        self._last_fused_ns = obs.stamp_ns
         pose = self.poses.at(obs.stamp_ns)
         self.asm.fusion.set_pose_covariance(self.poses.covariance_at(obs.stamp_ns))
         step = self.asm.fusion.integrate(obs, pose)
+        self.ledger.deliver(obs.source)
+        self.ledger.rays(obs.source, obs.n_beams, step.beams)
         self.counters.beams += step.beams
         self.counters.cell_updates += step.cell_updates
         if self.asm.config.recording.beams and self.rec.enabled and step.beams:
@@ -289,6 +346,58 @@ class Runner:
         )
         self.counters.recorded_steps += 1
 
+    def _boundary_event(self, level: str, sensor: str, message: str) -> None:
+        self.health.emit(self.clock.now_ns, level, "rejected", sensor, message)
+
+    def _log_events(self, stamp_ns: int) -> None:
+        """Health, fault and clock events since the last call: summary and event log."""
+        jumps = getattr(self.clock, "events", None)
+        while jumps:
+            self.health.emit(stamp_ns, "WARN", "clock_jump", "clock", jumps.pop(0))
+        for source, reason in self.asm.drops.take_new_keys():  # the recording only
+            self.rec.set_time(stamp_ns)
+            self.rec.log_text(
+                "INFO",
+                f"{source}: first drop for {reason} ({self.asm.drops.unit_of(reason)}); "
+                "counted from here on",
+            )
+        for ev in self.health.take_new():
+            self.events.append(ev.message)
+            self.rec.set_time(ev.stamp_ns)
+            self.rec.log_text(ev.level, ev.message + ("\n" + ev.detail if ev.detail else ""))
+
+    def pending_by_source(self) -> dict[str, int]:
+        """Observations not yet delivered nor dropped: on the blackboard, or waiting for a pose."""
+        out: dict[str, int] = {}
+        for entry in self.board._heap:  # read-only walk of the pending entries
+            out[entry[5].source] = out.get(entry[5].source, 0) + 1
+        for obs in self._parked:
+            out[obs.source] = out.get(obs.source, 0) + 1
+        return out
+
+    def _check_accounting(self, stamp_ns: int) -> None:
+        """produced = delivered + dropped + pending for every source, and the ray identity
+        (framework/accounting.py); an imbalance is an ERROR event, and raises when strict."""
+        self.accounting_errors = self.ledger.imbalances(self.pending_by_source())
+        for line in self.accounting_errors:
+            self.health.emit(stamp_ns, "ERROR", "accounting", "runner", f"accounting: {line}")
+        table = self.ledger.table(self.pending_by_source())
+        self.rec.set_time(stamp_ns)
+        self.rec.log_text("INFO", "accounting " + json.dumps(table, sort_keys=True))
+        self.rec.log_scalars(
+            {
+                f"accounting/{unit}/{k}": float(sum(row[k] for row in table[unit].values()))
+                for unit, keys in (
+                    ("observations", ("produced", "delivered", "dropped")),
+                    ("rays", ("handed", "fused", "dropped")),
+                )
+                for k in keys
+            }
+        )
+        self._log_events(stamp_ns)
+        if self.accounting_errors and self.policy.strict_accounting:
+            raise AccountingError("; ".join(self.accounting_errors))
+
     def _vehicle_events(self, stamp_ns: int) -> None:
         for event in self.asm.vehicle.events():
             self.events.append(event)
@@ -338,7 +447,8 @@ class Runner:
         if changed or stale or self.counters.recorded_steps == 0:
             self._record_maps(self.clock.now_ns, final=True)
         for s in self.asm.sensors:
-            s.close()
+            self.health.call_quietly(s, "close", s.close, end)
+        self._check_accounting(end)
         wall_s = time.perf_counter() - t0
         if self.progress is not None and wall_s > 2.0:
             self.progress.write("\n")

@@ -35,6 +35,40 @@ TOPIC_RANGE, TOPIC_POSE, TOPIC_RAW = "range", "pose", "raw"
 Posting = tuple[str, Observation]
 
 
+class SensorHealthConfig(BaseModel):
+    """How the runner watches one sensor (issue 8 items 2 and 4; framework/health.py)."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+    expected_period_s: float | None = Field(
+        None,
+        gt=0,
+        description="Expected time between its observations, s; null: period_s "
+        "(a consumer without one is not watched for staleness).",
+    )
+    stale_after_periods: float = Field(
+        3.0, ge=1, description="Stale when its newest stamp is this many expected periods old."
+    )
+    restore_after: int = Field(
+        1,
+        ge=1,
+        description="Fresh observations needed to restore a stale sensor (the "
+        "ones before are left out of the fusion).",
+    )
+    poll_budget_s: float | None = Field(
+        None, gt=0, description="Time one poll may take, s; null: period_s."
+    )
+    max_failures: int = Field(
+        3, ge=1, description="Disabled after this many raised polls/consumes in a row."
+    )
+    max_over_budget: int = Field(
+        3, ge=1, description="Disabled after this many polls over budget in a row."
+    )
+    stuck_scans: int | None = Field(
+        50, ge=2, description="Flag a raw channel unchanged for this many scans while the "
+        "vehicle moves; null: never.",
+    )  # fmt: skip
+
+
 class SensorConfig(BaseModel):
     """Fields every sensor section has; plugins subclass it and add ``kind: Literal[...]``."""
 
@@ -46,6 +80,9 @@ class SensorConfig(BaseModel):
         None, gt=0, description="Sampling period in seconds (None: only consumes topics)."
     )
     phase_s: float = Field(0.0, ge=0, description="Time of the first sample, seconds.")
+    health: SensorHealthConfig = Field(
+        default_factory=SensorHealthConfig, description="Expected rate, budget, fault limits."
+    )
 
 
 @dataclass
@@ -113,6 +150,11 @@ class LogicalSensor(ABC):
     def consume(self, topic: str, obs: Observation) -> list[Posting]:
         """Handle an observation of a consumed topic, delivered in stamp order."""
         return []
+
+    def poll_cost_ns(self) -> int | None:
+        """What the last ``poll`` cost, ns, if the sensor measures it itself (a driver that
+        waits on a device); None: the runner times the call (framework/health.py)."""
+        return None
 
     def counters(self) -> dict[str, int]:
         """Sensor-specific counters for the summary (e.g. dropped bytes by reason)."""

@@ -34,6 +34,8 @@ class RunSummary:
     sensors: dict[str, dict[str, int]] = field(default_factory=dict)
     events: list[str] = field(default_factory=list)
     startup_s: float = 0.0
+    accounting: dict[str, Any] = field(default_factory=dict)
+    health: dict[str, Any] = field(default_factory=dict)
 
     @property
     def realtime_factor(self) -> float:
@@ -70,20 +72,30 @@ class RunSummary:
                 "rasterizer": asm.config.fusion.rasterizer,
                 "snapshots": {k: p.as_dict() for k, p in runner.profiles.items()},
             }
+        accounting = runner.ledger.table(runner.pending_by_source())
+        accounting["balanced"] = not runner.accounting_errors
+        accounting["errors"] = list(runner.accounting_errors)
+        accounting["time_faults"] = runner.boundary.time_faults
+        health = runner.health.as_dict()
+        health["clock_jumps"] = getattr(runner.clock, "jumps", 0)
+        drops = asm.drops.as_dict()
+        drops["by_unit"] = asm.drops.by_unit()
         return cls(
             pipeline=asm.config.name,
             observations=runner.counters.observations,
             beams=runner.counters.beams,
             cell_updates=runner.counters.cell_updates,
-            drops=asm.drops.as_dict(),
+            drops=drops,
             steps=runner.counters.steps,
             recorded_steps=runner.counters.recorded_steps,
             wall_s=wall_s,
             sim_s=runner.end_ns * 1e-9,
             metrics=metrics,
-            sensors={s.name: s.counters() for s in asm.sensors if s.counters()},
+            sensors=_sensor_counters(runner),
             events=list(runner.events),
             startup_s=runner.startup_s,
+            accounting=accounting,
+            health=health,
         )
 
     def as_dict(self) -> dict[str, Any]:
@@ -102,6 +114,8 @@ class RunSummary:
             "sensors": self.sensors,
             "events": self.events,
             "startup_s": self.startup_s,
+            "accounting": self.accounting,
+            "health": self.health,
         }
 
     def write_json(self, path: str | Path) -> None:
@@ -122,6 +136,7 @@ class RunSummary:
             "drops            "
             + (", ".join(f"{r} {n}" for r, n in sorted(by_reason.items())) or "none")
         )
+        lines.extend(_format_accounting(self.accounting, self.health))
         lines.append(
             f"wall time        {self.wall_s:.3f} s (+ {self.startup_s:.3f} s kernel start-up)"
         )
@@ -144,6 +159,51 @@ class RunSummary:
         lines.extend(f"event            {e}" for e in self.events)
         lines.extend(_format_profiles(self.metrics.get("radial_profile")))
         return "\n".join(lines)
+
+
+def _sensor_counters(runner: Runner) -> dict[str, dict[str, int]]:
+    """Each sensor's own counters (a ``counters()`` that raises is reported, not fatal)."""
+    out = {}
+    for s in runner.asm.sensors:
+        c = runner.health.call_quietly(s, "counters", s.counters, runner.end_ns)
+        if c:
+            out[s.name] = c
+    return out
+
+
+def _format_accounting(acc: dict[str, Any], health: dict[str, Any]) -> list[str]:
+    if not acc:
+        return []
+    out = ["accounting (observations: produced = delivered + dropped; rays at the fusion):"]
+    for src, r in acc.get("observations", {}).items():
+        rays = acc.get("rays", {}).get(src)
+        ray_txt = (
+            f"; rays {rays['handed']} = {rays['fused']} fused + {rays['dropped']} dropped"
+            if rays
+            else ""
+        )
+        out.append(
+            f"  {src:<16} {r['produced']} = {r['delivered']} delivered + {r['dropped']} dropped"
+            + (f" + {r['pending']} pending" if r["pending"] else "")
+            + ray_txt
+        )
+    if not acc.get("balanced", True):
+        out.extend(f"  ACCOUNTING FAILED: {e}" for e in acc.get("errors", []))
+    for src, faults in sorted(acc.get("time_faults", {}).items()):
+        out.append(
+            f"  time faults {src}: " + ", ".join(f"{k} {n}" for k, n in sorted(faults.items()))
+        )
+    for name, h in sorted(health.get("sensors", {}).items()):
+        flags = {k: v for k, v in h.items() if v and k not in ("stale", "max_poll_ms")}
+        if flags or h.get("stale"):
+            out.append(
+                f"  health {name}: "
+                + ", ".join(f"{k} {v}" for k, v in sorted(flags.items()))
+                + (" (stale at the end)" if h.get("stale") else "")
+            )
+    if health.get("clock_jumps"):
+        out.append(f"  host clock jumps {health['clock_jumps']}")
+    return out
 
 
 def _format_profiles(prof: dict[str, Any] | None) -> list[str]:

@@ -8,6 +8,9 @@ from pathlib import Path
 import pytest
 
 os.environ.setdefault("NUMBA_CACHE_DIR", str(Path(__file__).resolve().parents[1] / ".numba_cache"))
+# every pipeline a test runs checks produced = delivered + dropped and raises if it fails
+# (framework/accounting.py; Runner._check_accounting)
+os.environ["GRIDFUSE_STRICT_ACCOUNTING"] = "1"
 
 from hypothesis import settings  # noqa: E402
 
