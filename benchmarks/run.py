@@ -27,6 +27,7 @@ BENCHMARKS = [
     "bench_vision",
     "bench_planner",
     "bench_recording_kill",
+    "bench_soak",
     "bench_scanner",
 ]
 
