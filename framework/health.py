@@ -285,7 +285,7 @@ class HealthMonitor:
         k = None if h is None else h.sensor.config.health.stuck_scans
         if h is None or k is None:
             return
-        v = np.asarray(values, dtype=np.float64)
+        v = np.asarray(values, dtype=np.float64).reshape(-1)[h.sensor.raw_readings]
         if h.raw_last is None or h.raw_last.shape != v.shape:
             h.raw_last, h.raw_changed = v.copy(), np.zeros(v.shape, bool)
             h.raw_run = np.zeros(v.shape, np.int64)

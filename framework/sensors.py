@@ -120,6 +120,9 @@ class LogicalSensor(ABC):
     Config: ClassVar[type[SensorConfig]]
     consumes: ClassVar[tuple[str, ...]] = ()
     posts: ClassVar[tuple[str, ...]] = ()
+    raw_readings: ClassVar[slice] = slice(None)
+    """Which values of this sensor's :class:`RawReading` are measurements (the stuck-sensor
+    check watches only these; status words and frame counters are not readings)."""
 
     def __init__(self, config: Any, context: SensorContext) -> None:
         self.config = config

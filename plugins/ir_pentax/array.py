@@ -142,6 +142,7 @@ class PentaxArraySensor(LogicalSensor):
     kind = "ir_pentax"
     Config = PentaxArrayConfig
     posts = (TOPIC_RAW, TOPIC_RANGE)
+    raw_readings = slice(0, N_SENSORS)  # the eight pulse widths; then status, seq, stamp, mode
 
     def __init__(self, config: PentaxArrayConfig, context: Any) -> None:
         super().__init__(config, context)
@@ -282,17 +283,18 @@ class PentaxArraySensor(LogicalSensor):
         RAW frames go through the calibration table; CALIBRATED frames carry millimetres
         (the controller keeps its mode across reconnects, so both are handled)."""
         cfg: PentaxArrayConfig = self.config
-        ranges = np.full(N_SENSORS, np.nan)
+        if mode == Mode.CALIBRATED:
+            ranges = np.asarray(raw, dtype=np.float64) / 1000.0
+            table_status = np.zeros(N_SENSORS, dtype=np.uint8)
+        else:
+            ranges, table_status = self.calibration.convert_each(raw, cfg.conversion)
         valid = np.zeros(N_SENSORS, dtype=bool)
         for i in range(N_SENSORS):
             reason = next((r for flag, r in STATUS_REASONS if status[i] & flag), None)
             if reason is None:
-                if mode == Mode.CALIBRATED:
-                    r, st = np.array([raw[i] / 1000.0]), np.zeros(1, dtype=np.uint8)
-                else:
-                    r, st = self.calibration.convert(i, np.array([raw[i]]), cfg.conversion)
-                reason = _range_reason(float(r[0]), int(st[0]))
-                ranges[i] = r[0]
+                reason = _range_reason(float(ranges[i]), int(table_status[i]))
+            else:
+                ranges[i] = np.nan  # the device flagged it: not a reading
             if reason is None:
                 valid[i] = True
             else:

@@ -103,18 +103,23 @@ def _end_slope(h0: float, h1: float, d0: float, d1: float) -> float:
     return float(s)
 
 
+def hermite(
+    x0: np.ndarray, x1: np.ndarray, y0: np.ndarray, y1: np.ndarray,
+    m0: np.ndarray, m1: np.ndarray, xq: np.ndarray,
+) -> np.ndarray:  # fmt: skip
+    """The cubic through ``(x0, y0)`` and ``(x1, y1)`` with slopes ``m0``, ``m1`` at ``xq``."""
+    h = x1 - x0
+    t = (xq - x0) / h
+    t2, t3 = t * t, t * t * t
+    return (2 * t3 - 3 * t2 + 1) * y0 + (t3 - 2 * t2 + t) * h * m0 + (3 * t2 - 2 * t3) * y1 + (
+        t3 - t2
+    ) * h * m1
+
+
 def pchip_eval(x: np.ndarray, y: np.ndarray, m: np.ndarray, xq: np.ndarray) -> np.ndarray:
     """The cubic Hermite interpolant with knot slopes ``m`` at ``xq`` (inside ``[x0, xn]``)."""
     i = np.clip(np.searchsorted(x, xq, side="right") - 1, 0, len(x) - 2)
-    h = x[i + 1] - x[i]
-    t = (xq - x[i]) / h
-    t2, t3 = t * t, t * t * t
-    return (
-        (2 * t3 - 3 * t2 + 1) * y[i]
-        + (t3 - 2 * t2 + t) * h * m[i]
-        + (3 * t2 - 2 * t3) * y[i + 1]
-        + (t3 - t2) * h * m[i + 1]
-    )
+    return hermite(x[i], x[i + 1], y[i], y[i + 1], m[i], m[i + 1], xq)
 
 
 def pchip_derivative(x: np.ndarray, y: np.ndarray, m: np.ndarray, xq: np.ndarray) -> np.ndarray:
@@ -243,16 +248,8 @@ class SensorCalibration:
                 break
             j = j + ahead
         j = np.minimum(j, last)
-        left, right = self.lut_raw[j], self.lut_raw[j + 1]
-        h = right - left
-        t = (raw - left) / h
-        t2, t3 = t * t, t * t * t
-        return (
-            (2 * t3 - 3 * t2 + 1) * self.lut_m[j]
-            + (t3 - 2 * t2 + t) * h * self.lut_slope[j]
-            + (3 * t2 - 2 * t3) * self.lut_m[j + 1]
-            + (t3 - t2) * h * self.lut_slope[j + 1]
-        )
+        x, y, m = self.lut_raw, self.lut_m, self.lut_slope
+        return hermite(x[j], x[j + 1], y[j], y[j + 1], m[j], m[j + 1], raw)
 
     def range_to_raw(self, range_m: np.ndarray) -> np.ndarray:
         """Raw (fractional counts) whose PCHIP range is ``range_m`` (inside the table)."""
@@ -366,6 +363,49 @@ class CalibrationTable:
             return out, status
 
         return self._per_sensor(sensor, values, one)
+
+    def convert_each(
+        self, raw: np.ndarray, method: ConversionMethod = "lookup_table"
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """One reading per sensor (``raw[i]`` of sensor ``i``, a whole scan) -> ``(range_m,
+        status)`` in one pass of array operations: bit-identical to :meth:`convert` sensor
+        by sensor (the same knot interval and the same cubic), without a numpy call per
+        sensor."""
+        if method not in ("lookup_table", "interpolate"):
+            raise ValueError(f"unknown method {method!r}; valid: lookup_table, interpolate")
+        v = np.asarray(raw, dtype=np.float64).reshape(-1)
+        if len(v) != len(self.sensors):
+            raise ValueError(f"need one reading per sensor ({len(self.sensors)}), got {len(v)}")
+        x, y, m, n = self._stacked(method)
+        rows = np.arange(len(v))
+        status = np.full(len(v), STATUS_OK, dtype=np.uint8)
+        status[v < x[:, 0]] = STATUS_TOO_NEAR
+        status[~(v <= x[rows, n - 1]) & ~(v < x[:, 0])] = STATUS_BEYOND_RANGE
+        j = np.clip((x <= v[:, None]).sum(axis=1) - 1, 0, n - 2)
+        out = hermite(
+            x[rows, j], x[rows, j + 1], y[rows, j], y[rows, j + 1], m[rows, j], m[rows, j + 1], v
+        )
+        out[status != STATUS_OK] = np.nan
+        return out, status
+
+    def _stacked(self, method: ConversionMethod) -> tuple[np.ndarray, ...]:
+        """Every sensor's knots (raw), values (m) and slopes for ``method``, padded to one
+        width (``+inf`` raw past a sensor's last knot), and the knot counts; built once."""
+        cache = self.__dict__.setdefault("_stacks", {})
+        if method not in cache:
+            tables = [
+                (c.lut_raw, c.lut_m, c.lut_slope) if method == "lookup_table"
+                else (c.raw, c.distance_m, c.slopes)
+                for c in self.sensors
+            ]  # fmt: skip
+            n = np.array([len(t[0]) for t in tables])
+            width = int(n.max())
+            x = np.full((len(tables), width), np.inf)
+            y, m = np.zeros_like(x), np.zeros_like(x)
+            for i, (tx, ty, tm) in enumerate(tables):
+                x[i, : n[i]], y[i, : n[i]], m[i, : n[i]] = tx, ty, tm
+            cache[method] = (x, y, m, n)
+        return cache[method]
 
     def range_to_raw(
         self, sensor: SensorKey | np.ndarray, range_m: np.ndarray | float

@@ -398,3 +398,22 @@ def test_read_samples_orders_sensors_naturally(tmp_path):
     path = tmp_path / "s.csv"
     path.write_text("raw,sensor,distance_m\n5,s10,1\n6,s2,1\n")
     assert list(read_samples(path)) == ["s2", "s10"]
+
+
+@pytest.mark.parametrize("method", ["lookup_table", "interpolate"])
+def test_a_whole_scan_at_once_equals_sensor_by_sensor(table, method):
+    rng = np.random.default_rng(9)
+    for _ in range(300):
+        raw = rng.uniform(0.0, 11_000.0, 8)
+        raw[rng.uniform(size=8) < 0.1] = np.nan
+        got, got_status = table.convert_each(raw, method)
+        for s in range(8):
+            want, want_status = table.convert(s, np.array([raw[s]]), method)
+            assert got_status[s] == want_status[0]
+            np.testing.assert_array_equal(got[s : s + 1], want)  # bit-identical, NaN included
+    # the table's own points, every sensor at once
+    for k in range(len(table.sensor(0).raw)):
+        raw = np.array([cal.raw[k] for cal in table])
+        np.testing.assert_array_equal(
+            table.convert_each(raw, method)[0], [cal.distance_m[k] for cal in table]
+        )
