@@ -288,9 +288,13 @@ class PentaxArraySensor(LogicalSensor):
             table_status = np.zeros(N_SENSORS, dtype=np.uint8)
         else:
             ranges, table_status = self.calibration.convert_each(raw, cfg.conversion)
+        flags = np.asarray(status, dtype=np.int64)
+        reasons: list[str | None] = [None] * N_SENSORS
+        for flag, why in STATUS_REASONS:  # first match wins
+            for i in np.flatnonzero(flags & int(flag)):
+                reasons[i] = reasons[i] or why
         valid = np.zeros(N_SENSORS, dtype=bool)
-        for i in range(N_SENSORS):
-            reason = next((r for flag, r in STATUS_REASONS if status[i] & flag), None)
+        for i, reason in enumerate(reasons):
             if reason is None:
                 reason = _range_reason(float(ranges[i]), int(table_status[i]))
             else:
