@@ -62,14 +62,16 @@ class PoseUnavailable(LookupError):
 class PoseTrack:
     """Bounded, append-only pose samples in stamp order, interpolated at any covered stamp.
 
-    ``max_samples``: samples kept (oldest dropped first). ``max_extrapolation_ns``: how far
+    ``max_samples``: samples kept (oldest dropped first; 20,000 is 100 s at 200 Hz, far more
+    than a view waits for its pose, and bounds the track's memory at about 16 MB).
+    ``max_extrapolation_ns``: how far
     before the first / after the last sample the end pose is held. ``drops`` and ``source``:
     where rejected samples are also reported, under ``source``.
     """
 
     def __init__(
         self,
-        max_samples: int = 100_000,
+        max_samples: int = 20_000,
         *,
         max_extrapolation_ns: int = 0,
         drops: DropCounter | None = None,
