@@ -73,12 +73,16 @@ def cmd_run(args: argparse.Namespace) -> int:
     except (AssemblyError, OSError, ValueError) as exc:
         print(f"{args.pipeline}: {exc}", file=sys.stderr)
         return 2
-    recorder = Recorder(
-        f"gridfuse-{config.name}",
-        path=rrd,
-        spawn=args.spawn,
-        checkpoint_s=config.recording.checkpoint_every_s,
-    )
+    try:
+        recorder = Recorder(
+            f"gridfuse-{config.name}",
+            path=rrd,
+            spawn=args.spawn,
+            checkpoint_s=config.recording.checkpoint_every_s,
+        )
+    except OSError as exc:
+        print(f"gridfuse run: {exc}", file=sys.stderr)
+        return 2
     runner = Runner(asm, recorder, progress=sys.stderr)
 
     def stop(signum: int, frame: object) -> None:
@@ -110,6 +114,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     if runner.stop.is_set():
         _report_interrupt(rrd, recorder.write_error)
         return 130
+    if recorder.write_error:  # e.g. the disk filled up: the map is done, the recording is not
+        print(f"gridfuse run: {recorder.write_error}", file=sys.stderr)
+        return 1
     return 0
 
 

@@ -60,3 +60,25 @@ def test_a_signal_closes_the_recording_cleanly(tmp_path: Path, sig: int):
     assert "/world/maps/global" in entity_paths(rrd)
     stamps = timeline_values(rrd, "world/vehicle")
     assert len(stamps) > 10 and max(stamps) > 1_000_000_000  # over a simulated second kept
+
+
+def test_a_full_disk_is_reported_and_the_run_finishes(tmp_path: Path):
+    """Writes past 300 kB fail (RLIMIT_FSIZE, as on a full disk): the run still maps to its
+    end and prints its summary, then names the incomplete recording and exits 1."""
+    import resource
+
+    def limit() -> None:  # in the child: writes past the limit fail with EFBIG, no signal
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (300_000, 300_000))
+
+    rrd = tmp_path / "run.rrd"
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(ROOT / ".numba_cache")}
+    done = subprocess.run(
+        [sys.executable, "-m", "framework.cli", "run", str(ROOT / "pipelines" / "room.yaml"),
+         "--rrd", str(rrd)],
+        cwd=ROOT, env=env, capture_output=True, text=True, timeout=300, preexec_fn=limit,
+    )  # fmt: skip
+    assert done.returncode == 1, done.stderr
+    assert "simulated time   45.000 s" in done.stdout  # mapping went on to the end
+    assert "map quality" in done.stdout
+    assert "recording" in done.stderr and ("incomplete" in done.stderr or "parts" in done.stderr)
