@@ -50,7 +50,7 @@ class CheckpointedFile:
         self.parts: list[Path] = []  # finished parts, in order
         self._current: Path | None = None
         self._opened = 0
-        self._since = time.monotonic()
+        self._since = self._last_call = time.monotonic()
 
     def start(self, rec: rr.RecordingStream) -> None:
         """Clear a stale parts folder and attach the first part's sink."""
@@ -72,8 +72,12 @@ class CheckpointedFile:
         self.parts.append(done)
 
     def maybe_rotate(self, rec: rr.RecordingStream) -> bool:
-        """Start a new part when ``every_s`` has passed; ``True`` if it did."""
-        if time.monotonic() - self._since < self.every_s:
+        """Start a new part when ``every_s`` would pass before the next call (judged by the
+        time since the previous call), so that no part is open longer; ``True`` if it did."""
+        now = time.monotonic()
+        step = now - self._last_call
+        self._last_call = now
+        if now + step - self._since < self.every_s:
             return False
         rec.flush()
         previous = self._current
