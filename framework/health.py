@@ -27,8 +27,10 @@ sensor is disabled, so a slow sensor costs the others at most that many budgets.
 is enforced on host-timed polls only in wall-clock runs (``FaultPolicy.wall_budget``): in a
 simulated run a slow poll stalls no one's simulated time, and enforcing the host's timing
 would make the run depend on the machine's load; there the longest poll is reported
-(``max_poll_ms``) and only self-reported costs are held to the budget. The loop is
-single-threaded: a poll that never returns cannot be pre-empted (a driver must use timeouts).
+(``max_poll_ms``) and only self-reported costs are held to the budget. In a wall-clock run
+each watched poll runs on the sensor's own worker thread and the loop waits for it at most
+its budget (``HealthMonitor._poll_within_budget``): a poll that hangs costs the others one
+budget, not the hang.
 """
 
 from __future__ import annotations
@@ -37,6 +39,8 @@ import os
 import time
 import traceback
 from collections.abc import Callable
+from concurrent.futures import Future, ThreadPoolExecutor
+from concurrent.futures import TimeoutError as FutureTimeout
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -99,6 +103,8 @@ class SensorHealth:
     raw_run: np.ndarray | None = None
     stuck_flagged: bool = False
     max_poll_ns: int = 0
+    worker: ThreadPoolExecutor | None = None  # wall-clock budgets: the poll's own thread
+    pending: Future | None = None  # a poll still running past its budget
 
     def count(self, what: str) -> None:
         self.counts[what] = self.counts.get(what, 0) + 1
@@ -144,8 +150,12 @@ class HealthMonitor:
         return h is None or h.disabled is None
 
     def poll(self, sensor: LogicalSensor, stamp_ns: int) -> Any:
-        """``sensor.poll(stamp_ns)``, contained and timed; ``[]`` if it raised."""
+        """``sensor.poll(stamp_ns)``, contained and timed; ``[]`` if it raised. In a run that
+        enforces host-timed budgets (wall clock), the poll runs on the sensor's own worker
+        thread and the loop waits for it at most its budget (:meth:`_poll_within_budget`)."""
         h = self.sensors[sensor.name]
+        if self.policy.wall_budget and h.budget_ns is not None:
+            return self._poll_within_budget(h, sensor, stamp_ns)
         timer = self.policy.timer
         t0 = timer()
         try:
@@ -162,6 +172,48 @@ class HealthMonitor:
         if enforce:
             self._budget(h, stamp_ns, int(cost))
         return result
+
+    def _poll_within_budget(self, h: SensorHealth, sensor: LogicalSensor, stamp_ns: int) -> Any:
+        """The poll on the sensor's worker thread, waited for at most ``budget``: a poll that
+        takes longer is counted over budget and left to finish on its own while the loop
+        goes on; until it has, the sensor's later polls are skipped (counted ``busy``), and
+        what the late poll returns is dropped (counted ``late_poll``: its stamp is past).
+        After ``max_over_budget`` in a row the sensor is disabled, as for a timed poll. So
+        a slow sensor holds the others up by its budget at the most, once per poll."""
+        if h.pending is not None:
+            if not h.pending.done():
+                h.count("busy")
+                return []
+            late, h.pending = h.pending, None
+            if late.exception() is None:
+                h.count("late_poll")
+        if h.worker is None:
+            h.worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix=f"poll-{h.sensor.name}")
+        t0 = self.policy.timer()
+        future = h.worker.submit(sensor.poll, stamp_ns)
+        try:
+            result = future.result(timeout=h.budget_ns * 1e-9)  # type: ignore[operator]
+        except FutureTimeout:
+            h.pending = future
+            h.max_poll_ns = max(h.max_poll_ns, int(h.budget_ns))  # type: ignore[arg-type]
+            self._budget(h, stamp_ns, int(h.budget_ns) + 1)  # type: ignore[arg-type]
+            return []
+        except Exception as exc:  # noqa: BLE001 - a plugin's failure is the plugin's
+            self._failed(h, stamp_ns, "poll", exc)
+            return []
+        reported = sensor.poll_cost_ns()
+        cost = self.policy.timer() - t0 if reported is None else reported
+        h.failures_in_row = 0
+        h.max_poll_ns = max(h.max_poll_ns, int(cost))
+        self._budget(h, stamp_ns, int(cost))
+        return result
+
+    def shutdown(self) -> None:
+        """Stop the poll workers (a poll still running is left to end on its own)."""
+        for h in self.sensors.values():
+            if h.worker is not None:
+                h.worker.shutdown(wait=False, cancel_futures=True)
+                h.worker = None
 
     def consume(self, sensor: LogicalSensor, topic: str, obs: Any, stamp_ns: int) -> Any:
         """``sensor.consume(topic, obs)``, contained; ``[]`` if it raised."""

@@ -446,6 +446,7 @@ class Runner:
         stale = self.counters.steps % every != 0 or not self._objects_logged
         if changed or stale or self.counters.recorded_steps == 0:
             self._record_maps(self.clock.now_ns, final=True)
+        self.health.shutdown()
         for s in self.asm.sensors:
             self.health.call_quietly(s, "close", s.close, end)
         self._check_accounting(end)

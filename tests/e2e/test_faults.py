@@ -7,6 +7,7 @@ tests/conftest.py)."""
 from __future__ import annotations
 
 import textwrap
+import threading
 from pathlib import Path
 from typing import Any, Literal
 
@@ -32,8 +33,9 @@ from framework.vehicles import Vehicle, VehicleState
 
 FAULTS = Literal[
     "none", "raise", "silent", "backwards", "duplicate", "future", "zero", "wrong_type",
-    "bad_shape", "wrong_source", "float_stamp", "slow", "stuck",
+    "bad_shape", "wrong_source", "float_stamp", "slow", "stuck", "hang",
 ]  # fmt: skip
+RELEASE_HANG = threading.Event()  # a "hang" poll blocks until the test sets it
 
 
 class FaultyConfig(SensorConfig):
@@ -82,6 +84,9 @@ class FaultySensor(LogicalSensor):
             raise RuntimeError("injected fault")
         if f == "silent":
             return []
+        if f == "hang":
+            RELEASE_HANG.wait(timeout=30.0)  # a driver stuck in a read
+            return [*out, (TOPIC_RANGE, self._view(stamp_ns))]
         if f == "wrong_type":
             return {"range": self._view(stamp_ns)}
         stamp = {
@@ -312,6 +317,29 @@ def test_a_slow_sensor_is_counted_then_disabled_without_sleeping(fault_plugins, 
     assert len(fused_from(runner, "f")) == 13  # the slow polls' data is still good
     assert any("poll took 250.000 ms, budget 100.000 ms" in e for e in s.events)
     assert_good_sensor_ran(runner)
+
+
+def test_a_hanging_poll_holds_the_others_up_by_its_budget_only(fault_plugins, tmp_path):
+    """Host-timed budgets (as in a wall-clock run): the poll runs on the sensor's own thread
+    and the loop waits for it at most its budget (100 ms); while it hangs the sensor is
+    skipped, the healthy sensor is fused at every poll, and nothing of the hung poll reaches
+    the grid."""
+    RELEASE_HANG.clear()
+    policy = FaultPolicy(wall_budget=True)
+    runner = make_runner(fault_plugins, tmp_path, "fault: hang, from_s: 1.0, until_s: 1.1",
+                         policy=policy)  # fmt: skip
+    try:
+        s = runner.run()
+    finally:
+        RELEASE_HANG.set()
+    h = s.health["sensors"]["f"]
+    assert injected(runner) == [1_050_000_000]
+    assert h["over_budget"] == 1 and not h["disabled"]
+    assert h.get("busy", 0) >= 1  # its later polls were skipped while the hung one ran
+    assert 1_050_000_000 not in fused_from(runner, "f")
+    assert fused_from(runner, "f")[:10] == [50_000_000 + k * 100_000_000 for k in range(10)]
+    assert_good_sensor_ran(runner)
+    assert s.accounting["balanced"]
 
 
 def test_the_runner_times_polls_with_the_policy_timer(fault_plugins, tmp_path):
