@@ -19,9 +19,14 @@ does (``Runner.run``, ``_post_all``, ``_deliver``, ``_accept_pose``, ``_fuse``):
 The blackboard has the runner's topics (``range``, ``pose``, ``raw`` and the two encoder
 topics). Variants:
 
-- ``feed path``: the above, current code; the bar's row, with ``ratio`` = its rate over the
-  baseline's, timed in alternating repetitions in the same process;
-- ``feed path, baseline 02609a1``: the same with the code before issue 4's speed work
+- ``blackboard + odometry``: steps 1-3, no view: the bar's row. Issue 4 puts "the
+  blackboard plus odometry" under the bar and has the pose interpolation's cost printed
+  beside it, so interpolation is timed on its own (``pose interpolation``, microseconds per
+  view) and in the two mixes below;
+- ``+ a view per 15 ticks (room)``: with step 4 at the rate of pipelines/room.yaml;
+- ``+ a view every tick``: step 4 at every tick, the conservative case, with ``ratio`` = its
+  rate over the baseline's, timed in alternating repetitions in the same process;
+- ``+ a view every tick, 02609a1``: the same with the code before issue 4's speed work
   (:mod:`_baseline_odometry_path`); both must end with identical poses and covariances;
 - ``consume only`` / ``blackboard only`` / ``pose_track only``: the pieces on the same data.
 
@@ -119,12 +124,20 @@ def _board(cls: type = Blackboard) -> Blackboard:
     return board
 
 
-def _feed(stream: Stream, board: Blackboard, odo: OdometrySensor, track: PoseTrack) -> PoseTrack:
-    """The runner's calls for each tick (module docstring), on the given components."""
+def _feed(
+    stream: Stream,
+    board: Blackboard,
+    odo: OdometrySensor,
+    track: PoseTrack,
+    view_every: int | None = 1,
+) -> PoseTrack:
+    """The runner's calls for each tick (module docstring), on the given components; a range
+    view is registered every ``view_every`` ticks (None: none)."""
     post, release, consume = board.post, board.release, odo.consume
     add, at, covariance_at = track.add, track.at, track.covariance_at
     half = PERIOD_NS // 2
-    for steering, wheel in stream:
+    every = view_every or 0
+    for k, (steering, wheel) in enumerate(stream):
         now = wheel.stamp_ns
         post(TOPIC_WHEEL, wheel)
         post(TOPIC_STEERING, steering)
@@ -132,7 +145,7 @@ def _feed(stream: Stream, board: Blackboard, odo: OdometrySensor, track: PoseTra
             for _, pose in consume(topic, obs):
                 add(pose.stamp_ns, pose.pose, pose.covariance)  # type: ignore[attr-defined]
         release(now)
-        if now:
+        if every and now and k % every == 0:
             at(now - half)
             covariance_at(now - half)
     return track
@@ -140,6 +153,33 @@ def _feed(stream: Stream, board: Blackboard, odo: OdometrySensor, track: PoseTra
 
 def _feed_current(stream: Stream) -> PoseTrack:
     return _feed(stream, _board(), _odometry(), PoseTrack(drops=DropCounter()))
+
+
+def _feed_no_views(stream: Stream) -> PoseTrack:
+    """Blackboard + odometry, its poses into the track: the bar's subject."""
+    return _feed(stream, _board(), _odometry(), PoseTrack(drops=DropCounter()), None)
+
+
+def _feed_room_mix(stream: Stream) -> PoseTrack:
+    """As in pipelines/room.yaml: one IR view per 15 encoder ticks."""
+    return _feed(stream, _board(), _odometry(), PoseTrack(drops=DropCounter()), 15)
+
+
+def _interpolation_us(stream: Stream) -> float:
+    """Median microseconds of ``at`` + ``covariance_at`` at a stamp half a tick before each
+    pose still in a full track (the registration cost of one view)."""
+    track = _feed_no_views(stream)
+    at, covariance_at = track.at, track.covariance_at
+    half = PERIOD_NS // 2
+    stamps = [w.stamp_ns - half for _, w in stream if track.covers(w.stamp_ns - half)]
+    times = []
+    for _ in range(REPETITIONS):
+        t0 = time.perf_counter()
+        for t in stamps:
+            at(t)
+            covariance_at(t)
+        times.append((time.perf_counter() - t0) / len(stamps))
+    return float(np.median(times)) * 1e6
 
 
 def _feed_baseline(stream: Stream) -> PoseTrack:
@@ -247,19 +287,30 @@ def run() -> list[dict]:
         raise AssertionError("the odometry did not post one pose per wheel sample")
     if not _same_track(_feed_current(warm), _feed_baseline(warm)):
         raise AssertionError("the current and the baseline feed paths disagree")
-    new, old = _medians([_feed_current, _feed_baseline], stream)
+    if not _same_track(_feed_no_views(warm), _feed_current(warm)):
+        raise AssertionError("registering views changed the track")
+    bar, mix, new, old = _medians(
+        [_feed_no_views, _feed_room_mix, _feed_current, _feed_baseline], stream
+    )
     n = len(stream)
     rows = [
         _row(
-            "feed path",
-            new,
+            "blackboard + odometry",
+            bar,
             n,
-            ratio=old[0] / new[0],
             bar_observations_per_s=BAR_OBS_PER_S,
-            meets_bar=n * OBS_PER_TICK / new[0] >= BAR_OBS_PER_S,
+            meets_bar=n * OBS_PER_TICK / bar[0] >= BAR_OBS_PER_S,
         ),
-        _row("feed path, baseline 02609a1", old, n),
+        _row("+ a view per 15 ticks (room)", mix, n),
+        _row("+ a view every tick", new, n, ratio=old[0] / new[0]),
+        _row("+ a view every tick, 02609a1", old, n),
     ]
+    per_view_us = _interpolation_us(stream)
+    print(f"{WORKLOAD:<18} {'pose interpolation':<30} {per_view_us:.2f} us per view")
+    rows.append(
+        {"workload": WORKLOAD, "variant": "pose interpolation", "us_per_view": per_view_us,
+         "views_per_s": 1e6 / per_view_us, "repetitions": REPETITIONS}
+    )  # fmt: skip
     pieces = [("consume only", _consume), ("blackboard only", _board_only)]
     pieces.append(("pose_track only", _track_only))
     for (variant, _), timing in zip(pieces, _medians([f for _, f in pieces], stream), strict=True):
