@@ -180,16 +180,16 @@ class Polyline:
         n = len(self._segs)
         return int(lap) * n + min(max(i, 0), n - 1)
 
-    def point_at(self, s: float) -> np.ndarray:
+    def point_at(self, s: float) -> tuple[float, float]:
         """The point at arc length ``s`` (clamped to the ends of an open path)."""
         if not self.loop:
             s = min(max(s, 0.0), self.total_m)
         i, s0 = self._segment(self._index(s))
         ax, ay, dx, dy, n = self._segs[i]
         f = (s - s0) / n
-        return np.array((ax + f * dx, ay + f * dy))
+        return ax + f * dx, ay + f * dy
 
-    def project(self, xy: np.ndarray, s_from: float, s_to: float) -> float:
+    def project(self, xy: tuple[float, float] | np.ndarray, s_from: float, s_to: float) -> float:
         """Arc length of the point nearest ``xy`` on the segments covering [s_from, s_to]."""
         best_d, best_s = math.inf, s_from
         x, y = float(xy[0]), float(xy[1])
@@ -239,7 +239,7 @@ class PurePursuitRoute(RouteSource):
             self._started = True
             controller.speed_to(self.level_v)
             done.append(f"speed_to {self.level_v:g} V")
-        xy = np.array([pose.x, pose.y])
+        xy = (pose.x, pose.y)
         s = self.path.project(xy, self.progress_m, self.progress_m + 2.0 * self.lookahead_m)
         self.progress_m = max(self.progress_m, s)
         if not self.path.loop and self.path.total_m - self.progress_m <= self.coast_m:
