@@ -285,6 +285,7 @@ class CalibrationTable:
         if dupes:
             raise ValueError(f"duplicate sensor names: {dupes}")
         self.sensors: tuple[SensorCalibration, ...] = tuple(sensors)
+        self._stacks: dict[str, tuple[np.ndarray, ...]] = {}  # see _stacked
 
     @classmethod
     def from_points(
@@ -391,7 +392,7 @@ class CalibrationTable:
     def _stacked(self, method: ConversionMethod) -> tuple[np.ndarray, ...]:
         """Every sensor's knots (raw), values (m) and slopes for ``method``, padded to one
         width (``+inf`` raw past a sensor's last knot), and the knot counts; built once."""
-        cache = self.__dict__.setdefault("_stacks", {})
+        cache = self._stacks
         if method not in cache:
             tables = [
                 (c.lut_raw, c.lut_m, c.lut_slope) if method == "lookup_table"

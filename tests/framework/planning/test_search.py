@@ -33,8 +33,7 @@ def test_astar_cost_is_optimal_against_dijkstra(case: int) -> None:
     geo = GridGeometry(0.1, w, h)
     labels, prob = random_labels(rng, geo.shape, rng.uniform(0.0, 0.3), rng.uniform(0.0, 0.4))
     cm = build_cost_map(labels, prob, geo, CONFIGS[case % len(CONFIGS)])
-    if cm.forbidden.all():
-        pytest.skip("no free cell")  # never happens with these seeds; kept honest
+    assert not cm.forbidden.all(), "the seed left no free cell: pick another case"
     s, t = _free_cell(rng, cm.forbidden), _free_cell(rng, cm.forbidden)
     want = dijkstra_cost(cm.penalty, s, t) * geo.resolution_m
     for heuristic in (True, False):
