@@ -77,7 +77,13 @@ def independent_pool(
         raise ValueError(f"need clamp lo < prior_log_odds < clamp hi, got {lo}, {l0}, {hi}")
     maps = np.clip(_stack(log_odds_maps, "independent_pool"), lo, hi)
     w = _weights(weights, maps.shape[0])
-    pooled = l0 + np.tensordot(w, maps - l0, axes=1)
+    if len(w) == 1:
+        # One map: the same products without BLAS. numpy's dot of a whole grid is a BLAS
+        # gemv that wakes OpenBLAS's worker threads, which then spin for tens of ms per
+        # call (a whole core busy on a 2-core machine); a one-term sum is exact either way.
+        pooled = l0 + w[0] * (maps[0] - l0)
+    else:
+        pooled = l0 + np.tensordot(w, maps - l0, axes=1)
     return np.clip(pooled, lo, hi)
 
 
