@@ -11,11 +11,13 @@ kernel alone). Cell updates are those ``apply_beams`` reports (free plus window 
 Each row carries the 1-minute load average before and after it (the machine is shared), and
 ``exhaustive`` rows their ratio to ``center_point`` with the same rule.
 
-Two cores (``threads=2``, spatial tiles, bit-identical grids): the one-core and two-core runs
-alternate repetition by repetition, so both see the same machine load; the row's ``ratio``
-is the median one-core time over the median two-core time, with both medians, the CPU time
-of the process per run (both threads) and the load. On a machine whose other processes keep
-both cores busy the second thread gets no core of its own, and the ratio says so.
+Two cores (``threads=2``, ``bayes`` only: the second core composes the later part of the
+batch into per-cell clamp maps, merged after; grids equal to one core's up to float32
+rounding, checked): the one-core and two-core runs alternate repetition by repetition, so
+both see the same machine load; the row's ``ratio`` is the median one-core time over the
+median two-core time, with both medians, the CPU time of the process per run (both threads)
+and the load. On a machine whose other processes keep both cores busy the second thread gets
+no core of its own, and the ratio says so.
 """
 
 from __future__ import annotations
@@ -112,13 +114,16 @@ def _time_two_cores(
             )
             wall[t].append(time.perf_counter() - t0)
             cpu[t].append(time.process_time() - c0)
-    if updates[1] != updates[2] or not np.array_equal(grids[1].log_odds, grids[2].log_odds):
+    same = np.array_equal(grids[1].observed, grids[2].observed) and np.allclose(
+        grids[1].log_odds, grids[2].log_odds, rtol=0.0, atol=1e-4
+    )
+    if updates[1] != updates[2] or not same:
         raise AssertionError(f"two cores differ from one core ({rule}/{rasterizer})")
     med = {t: float(np.median(wall[t])) for t in wall}
     return med[1], med[2], float(np.median(cpu[1])), float(np.median(cpu[2])), updates[1]
 
 
-TWO_CORE_VARIANTS = [("bayes", "center_point"), ("bayes", "exhaustive"), ("thesis", "center_point")]
+TWO_CORE_VARIANTS = [("bayes", "center_point"), ("bayes", "exhaustive")]
 
 
 def two_core_rows(workloads: dict[str, list[BeamBatch]], n_beams: int) -> list[dict]:

@@ -45,7 +45,6 @@ import numpy as np
 
 from framework.grid import GridGeometry, OccupancyGrid
 from framework.kernels import _beam_update as _k
-from framework.kernels import _two_core as _k2
 
 RASTERIZERS = ("exhaustive", "center_point")
 UPDATE_RULES = ("bayes", "thesis")
@@ -161,13 +160,22 @@ def apply_beams(
     updates done (free plus window cells, once per beam that updates them); every updated
     cell is marked in ``grid.observed``.
 
-    ``threads``: ``1``, ``2`` (two spatial tiles on two cores, :mod:`framework.kernels.
-    _two_core`) or ``"auto"`` (two where :func:`plan_threads` expects it to pay). The grid
-    and the count are bit-identical whichever is used, clamped or not, for both rules.
+    ``threads``: ``1``, ``2`` or ``"auto"`` (two where :func:`plan_threads` expects it to
+    pay). With two, the second core composes the later part of the batch into per-cell maps
+    ``L -> clamp(...)`` while this one updates the grid with the earlier part; the maps are
+    then applied (:func:`framework.kernels._traverse.compose_add`). Every cell gets the same
+    updates and clamps in the same order as on one core and the count is the same; only the
+    float32 sums are rounded in another order (a few ulps). ``bayes`` only: ``thesis`` reads
+    each cell's prior, so ``threads=2`` with it is an error and ``"auto"`` stays on one core.
     """
     r_code, u_code = _codes(rasterizer, rule)
     if threads not in THREADS:
         raise ValueError(f"threads must be one of {THREADS}, got {threads!r}")
+    if threads == 2 and rule != "bayes":
+        raise ValueError(
+            f"threads=2 needs rule 'bayes': rule {rule!r} reads each cell's prior, so a "
+            "batch's beams cannot be split between cores"
+        )
     fp_free = float(free_probability)
     if not 0.0 <= fp_free <= 1.0:
         raise ValueError(f"free_probability must lie in [0, 1], got {free_probability}")
@@ -199,73 +207,85 @@ def apply_beams(
         r_code,
         u_code,
     )
-    if threads != 1 and g.width >= 2 and (threads == 2 or _may_pay(beams, g)):
+    if threads != 1 and rule == "bayes" and (threads == 2 or _may_pay(beams, g)):
         plan = plan_threads(g, beams, rule, threads)
         if plan.threads == 2:
-            return _apply_two_tiles(args, beams, g, plan)
+            return _apply_two_cores(args, beams, g, plan)
     fs, ks = _scratch(beams.masses.shape[1], beams.bin_width_m / g.resolution_m, g.width, g.height)
     return int(_k.apply_beams_kernel(*args, fs, ks))
 
 
 THREADS = (1, 2, "auto")
 AUTO_MIN_CELLS = 150_000.0
-"""``auto`` uses two cores from this many estimated cell updates per parallel section: the
-hand-over to the second thread and back costs tens of microseconds (about 90 us on a
-loaded two-core machine, measured), the kernel does about 240 k updates per millisecond."""
-AUTO_MAX_SHARE = 0.75
-"""... and only when the larger tile (with the set-up of crossing beams) has at most this
-share of the one-core work."""
+"""``auto`` uses two cores from this many estimated cell updates per batch: the hand-over
+to the second thread and back costs tens of microseconds, the merge about a nanosecond per
+cell of its box, the kernel does about 240 k updates per millisecond."""
 FIXED_CELLS = 95.0
 """A beam's fixed cost in free-cell equivalents (about 600 cycles at 6.3 per cell)."""
-CROSSING_CELLS = 30.0
-"""What a beam crossing the cut costs the worker that owns few of its cells: the ray and
-column set-up (trigonometry, clipping) before the jump to its tile."""
+COMPOSE_COST = 1.05
+"""Cost of a cell update on composed maps (three float32 per cell) against a plain one;
+the second core gets correspondingly fewer beams."""
 
 
 @dataclass(frozen=True)
-class TilePlan:
-    """How :func:`apply_beams` will run a batch: ``threads`` (1 or 2), the cut ``split``
-    (tile 0 owns columns ``ix < split``), the estimated cost of each tile and of one core
-    (cell-update equivalents), the crossing beams, and the ``barriers`` (``thesis``: beams
-    whose window may straddle the cut, run on one core between two parallel sections), and
-    ``box`` (rows, then columns, half-open) the part of the grid tile 1 may write."""
+class ThreadPlan:
+    """How :func:`apply_beams` runs a batch: ``threads`` (1 or 2); with two, this thread
+    applies beams ``0:split`` to the grid while the second core composes beams ``split:``
+    into private maps (:func:`framework.kernels._traverse.compose_add`), merged over
+    ``box`` (rows, then columns, half-open: where those beams may write) afterwards.
+    ``cost`` is the estimated work of each part (cell-update equivalents)."""
 
     threads: int
     split: int
-    cost_tiles: tuple[float, float]
-    cost_one_core: float
-    crossing: int
-    barriers: np.ndarray
-    ranges: np.ndarray
+    cost: tuple[float, float]
     box: tuple[int, int, int, int]
 
 
-def plan_threads(geometry: GridGeometry, beams: BeamBatch, rule: str, threads: Threads) -> TilePlan:
-    """The tile plan of a batch: the cut balancing the estimated work, and for ``"auto"``
-    whether two cores pay (enough work per parallel section, a balanced cut, a second CPU
-    this process may use)."""
+def _beam_costs(beams: BeamBatch, g: GridGeometry) -> np.ndarray:
+    """Estimated work of each beam, in cell updates: its fixed cost and the cells up to the
+    end of its window (at most 1.5 per cell of length, on average 1.27)."""
+    reach = beams.window_start_m + beams.n_bins * beams.bin_width_m
+    return FIXED_CELLS + 1.27 * np.maximum(reach, 0.0) / g.resolution_m
+
+
+def _box(beams: BeamBatch, g: GridGeometry, b0: int) -> tuple[int, int, int, int]:
+    """Rows and columns (half-open, clipped to the grid) that beams ``b0:`` may write: their
+    origins widened by their longest reach, and a cell of rounding."""
+    reach = float(np.max(beams.window_start_m[b0:] + beams.n_bins[b0:] * beams.bin_width_m))
+    xy = beams.origins_m[b0:]
+    lo_x = (float(xy[:, 0].min()) - reach - g.origin_x_m) / g.resolution_m
+    hi_x = (float(xy[:, 0].max()) + reach - g.origin_x_m) / g.resolution_m
+    lo_y = (float(xy[:, 1].min()) - reach - g.origin_y_m) / g.resolution_m
+    hi_y = (float(xy[:, 1].max()) + reach - g.origin_y_m) / g.resolution_m
+    c0, c1 = max(0, int(math.floor(lo_x)) - 1), min(g.width, int(math.floor(hi_x)) + 2)
+    r0, r1 = max(0, int(math.floor(lo_y)) - 1), min(g.height, int(math.floor(hi_y)) + 2)
+    return r0, max(r0, r1), c0, max(c0, c1)
+
+
+def plan_threads(
+    geometry: GridGeometry, beams: BeamBatch, rule: str, threads: Threads
+) -> ThreadPlan:
+    """The split of a batch between two cores, balancing the estimated work (the second
+    core's cells cost :data:`COMPOSE_COST`), and for ``"auto"`` whether two cores pay:
+    ``bayes`` (``thesis`` reads each cell's prior, so its beams cannot be split), enough
+    work (:data:`AUTO_MIN_CELLS`, and four times the merge's box) and a second CPU this
+    process may use."""
     n = len(beams)
-    ranges = np.empty((n, 4), np.int64)
-    density = np.empty(geometry.width + 1, np.float64)
-    box = np.zeros(4, np.int64)
-    split, left, right, crossing = _k2.plan_split(
-        beams.origins_m, beams.angles_rad, beams.window_start_m, beams.n_bins,
-        float(geometry.origin_x_m), float(geometry.origin_y_m), float(geometry.resolution_m),
-        beams.bin_width_m, geometry.width, geometry.height, FIXED_CELLS, ranges, density, box,
-    )  # fmt: skip
-    barriers = np.zeros(n, np.bool_)
-    n_barriers = _k2.mark_barriers(ranges, split, barriers) if rule == "thesis" else 0
-    one = left + right
-    use = 2
-    if threads == "auto":
-        worst = max(left, right) + CROSSING_CELLS * crossing
-        sections = n_barriers + 1
-        if _usable_cpus() < 2 or one / sections < AUTO_MIN_CELLS or worst > AUTO_MAX_SHARE * one:
+    cost = _beam_costs(beams, geometry)
+    total = float(cost.sum())
+    before = np.cumsum(cost)
+    # this thread takes beams 0:split, about COMPOSE_COST / (1 + COMPOSE_COST) of the work
+    split = int(np.searchsorted(before, total * COMPOSE_COST / (1.0 + COMPOSE_COST)))
+    split = min(max(split, 1), n - 1) if n >= 2 else n
+    box = _box(beams, geometry, split) if split < n else (0, 0, 0, 0)
+    first = float(before[split - 1]) if split else 0.0
+    part = (first, total - first)
+    use = 2 if n >= 2 and rule == "bayes" else 1
+    if threads == "auto" and use == 2:
+        box_cells = (box[1] - box[0]) * (box[3] - box[2])
+        if _usable_cpus() < 2 or total < max(AUTO_MIN_CELLS, 4.0 * box_cells):
             use = 1
-    r0, r1, c0, c1 = (int(v) for v in box)
-    return TilePlan(
-        use, int(split), (left, right), one, int(crossing), barriers, ranges, (r0, r1, c0, c1)
-    )
+    return ThreadPlan(use, split, part, box)
 
 
 def _may_pay(beams: BeamBatch, g: GridGeometry) -> bool:
@@ -286,77 +306,64 @@ def _usable_cpus() -> int:
 
 _POOL: ThreadPoolExecutor | None = None
 _POOL_LOCK = threading.Lock()
-_FAR = 1 << 40  # beyond any column: tile 0 owns ix < split, tile 1 ix >= split
 
 
 def _pool() -> ThreadPoolExecutor:
     global _POOL
     with _POOL_LOCK:
         if _POOL is None:
-            _POOL = ThreadPoolExecutor(max_workers=1, thread_name_prefix="gridfuse-tile")
+            _POOL = ThreadPoolExecutor(max_workers=1, thread_name_prefix="gridfuse-compose")
         return _POOL
-
-
-def _run_tile(args: tuple, g: GridGeometry, ranges: np.ndarray, x_lo: int, x_hi: int,
-              b0: int, b1: int) -> int:  # fmt: skip
-    masses = args[5]
-    fs, ks = _scratch(masses.shape[1], args[10] / g.resolution_m, g.width, g.height)
-    return int(_k2.tile_kernel(*args, fs, ks, ranges, x_lo, x_hi, b0, b1))
 
 
 _PRIVATE = threading.local()
 
 
-def _private_grid(shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
-    """Tile 1's grid, kept per calling thread and shape; only its bounding box is ever
-    copied in and out (pages outside it are never touched)."""
+def _composed_maps(shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """The second core's composed maps ``(height, width, 3)`` float32 (identity ``(0, -inf,
+    inf)``) and a scratch ``observed`` the kernel's signature needs (composing marks
+    nothing), kept per calling thread and grid shape: the merge resets what it applied, so
+    they are built once."""
     if getattr(_PRIVATE, "shape", None) != shape:
-        _PRIVATE.lo = np.empty(shape, np.float32)
-        _PRIVATE.obs = np.empty(shape, np.bool_)
+        cm = np.empty(shape + (3,), np.float32)
+        cm[..., 0] = 0.0
+        cm[..., 1] = -np.inf
+        cm[..., 2] = np.inf
+        _PRIVATE.cm = cm
+        _PRIVATE.cobs = np.zeros(shape, np.bool_)
         _PRIVATE.shape = shape
-    return _PRIVATE.lo, _PRIVATE.obs
+    return _PRIVATE.cm, _PRIVATE.cobs
 
 
-def _section(args: tuple, g: GridGeometry, plan: TilePlan, b0: int, b1: int) -> int:
-    """Beams ``b0..b1`` on both tiles at once: tile 1 on the pool's thread, into a private
-    copy of its box (copied back after; tile 0 never writes there), tile 0 on this one."""
-    lo, obs = args[0], args[1]
-    r0, r1, c0, c1 = plan.box
-    if r0 >= r1 or c0 >= c1:  # tile 1 has nothing to do
-        return _run_tile(args, g, plan.ranges, -_FAR, _FAR, b0, b1)
-    plo, pobs = _private_grid(lo.shape)
-    plo[r0:r1, c0:c1] = lo[r0:r1, c0:c1]
-    pobs[r0:r1, c0:c1] = obs[r0:r1, c0:c1]
-    far_args = (plo, pobs) + args[2:]
-    far = _pool().submit(_run_tile, far_args, g, plan.ranges, plan.split, _FAR, b0, b1)
-    try:
-        total = _run_tile(args, g, plan.ranges, -_FAR, plan.split, b0, b1)
-    finally:
-        total_far = far.result()
-    lo[r0:r1, c0:c1] = plo[r0:r1, c0:c1]
-    obs[r0:r1, c0:c1] = pobs[r0:r1, c0:c1]
-    return total + total_far
-
-
-def _apply_two_tiles(args: tuple, beams: BeamBatch, g: GridGeometry, plan: TilePlan) -> int:
-    """Both tiles in parallel over each section between ``thesis`` barriers; every barrier
-    beam on one core in between."""
-    n = len(beams)
-    cuts = np.flatnonzero(plan.barriers).tolist() + [n]
-    fs, ks = _scratch(beams.masses.shape[1], beams.bin_width_m / g.resolution_m, g.width, g.height)
-    total = 0
-    b0 = 0
-    for cut in cuts:
-        if b0 < cut:
-            total += _section(args, g, plan, b0, cut)
-        if cut < n:
-            one = tuple(a[cut : cut + 1] if i in _BEAM_ARGS else a for i, a in enumerate(args))
-            total += int(_k.apply_beams_kernel(*one, fs, ks))
-        b0 = cut + 1
-    return total
+def _beam_slice(args: tuple, b0: int, b1: int) -> tuple:
+    return tuple(a[b0:b1] if i in _BEAM_ARGS else a for i, a in enumerate(args))
 
 
 _BEAM_ARGS = frozenset(range(2, 7))  # origins, angles, window starts, masses, n_bins
+
+
+def _compose_part(args: tuple, cm: np.ndarray, cobs: np.ndarray, g: GridGeometry) -> int:
+    fs, ks = _scratch(args[5].shape[1], args[10] / g.resolution_m, g.width, g.height)
+    return int(_k.apply_beams_kernel(cm, cobs, *args[2:], fs, ks))
+
+
+def _apply_two_cores(args: tuple, beams: BeamBatch, g: GridGeometry, plan: ThreadPlan) -> int:
+    """Beams ``0:split`` on this thread into the grid, beams ``split:`` at the same time on
+    the pool's thread into composed maps, then the maps applied to the grid: every cell gets
+    its clamped updates in batch order, as on one core (sums rounded in another order)."""
+    lo, obs = args[0], args[1]
+    cm, cobs = _composed_maps(lo.shape)
+    n = len(beams)
+    far = _pool().submit(_compose_part, _beam_slice(args, plan.split, n), cm, cobs, g)
+    try:
+        fs, ks = _scratch(beams.masses.shape[1], beams.bin_width_m / g.resolution_m, g.width,
+                          g.height)  # fmt: skip
+        total = int(_k.apply_beams_kernel(*_beam_slice(args, 0, plan.split), fs, ks))
+    finally:
+        total_far = far.result()
+    r0, r1, c0, c1 = plan.box
+    _k.merge_composed(lo, obs, cm, r0, r1, c0, c1)
+    return total + total_far
 
 
 _SCRATCH = threading.local()

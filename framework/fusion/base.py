@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 from typing import Any, ClassVar, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from framework.blackboard import DropCounter
 from framework.geometry import Pose2D
@@ -36,11 +36,22 @@ class FusionConfig(BaseModel):
     )
     threads: Literal[1, 2, "auto"] = Field(
         1,
-        description="Cores for the beam updates: 1, 2 (two spatial tiles, bit-identical "
-        "maps) or auto (two where a view's batch is large enough by a cost estimate, see "
-        "framework.beam_update.plan_threads). Default 1: on the machine measured, two cores "
-        "did not pay (bench_kernels two-core rows).",
+        description="Cores for the beam updates: 1, 2 (the rule 'bayes' only: the second "
+        "core composes part of each view's batch into per-cell clamp maps, the maps equal to "
+        "one core's up to float32 rounding) or auto (two where a view's batch is large "
+        "enough by a cost estimate, see framework.beam_update.plan_threads). Default 1: a "
+        "view of a few hundred beams never pays for the hand-over, and one core gives the "
+        "same maps on every machine to the bit.",
     )
+
+    @model_validator(mode="after")
+    def _two_cores_need_bayes(self) -> FusionConfig:
+        if self.threads == 2 and self.rule != "bayes":
+            raise ValueError(
+                "threads: 2 needs rule: bayes (the thesis rule reads each cell's prior, so a "
+                "view's beams cannot be split between cores); use threads: 1 or auto"
+            )
+        return self
 
     def free_p(self) -> float:
         if self.free_probability is not None:

@@ -31,9 +31,11 @@ from framework.kernels import _traverse
 from framework.kernels._traverse import (
     CHORD_EPS,
     MODE_ADD,
+    MODE_COMPOSE,
     MODE_RECORD,
     MODE_SET,
     clamp,
+    compose_add,
     fixed_point_bits,
     free_cells_all,
     ray_advance,
@@ -192,14 +194,22 @@ def _bayes_increments(masses, k, pmin, pmax, inc):
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _bayes_direct(lo, obs, width, win, k, pmin, pmax, lmin, lmax, inc):
+def _add_clamped(lo, obs, f, x, lmin, lmax, mode):
+    """``L_f = clamp(L_f + x)``, or composed into cell ``f``'s map (``MODE_COMPOSE``)."""
+    if mode == MODE_COMPOSE:
+        compose_add(lo, f, x, lmin, lmax)
+    else:
+        lo[f] = clamp(lo[f] + x, lmin, lmax)
+        obs[f] = True
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _bayes_direct(lo, obs, width, win, k, pmin, pmax, lmin, lmax, inc, mode):
     """Cell-wise binary Bayes (3.19) in log-odds: ``L_c += logit(p_c)``, clamped."""
     out_f, out_m, _ = win
     _bayes_increments(out_m, k, pmin, pmax, inc)
     for c in range(k):
-        f = out_f[c]
-        lo[f] = clamp(lo[f] + inc[c], lmin, lmax)
-        obs[f] = True
+        _add_clamped(lo, obs, out_f[c], inc[c], lmin, lmax, mode)
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -223,7 +233,8 @@ def _memo_for_row(masses, b, n, memo):
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _bayes_center_memo(lo, obs, width, win, k, masses, b, n, pmin, pmax, lmin, lmax, memo):
+def _bayes_center_memo(lo, obs, width, win, k, masses, b, n, pmin, pmax, lmin, lmax, memo,
+                       mode):  # fmt: skip
     """``bayes`` after ``center_point`` when no bin was cut off before the grid: cell ``c``
     holds bins ``a..e``, so ``m_c`` (their sum in bin order) and ``cum_c`` (the prefix sum of
     the bins up to ``e``) and therefore its increment depend on ``(a, e)`` and the pdf only.
@@ -243,9 +254,7 @@ def _bayes_center_memo(lo, obs, width, win, k, masses, b, n, pmin, pmax, lmin, l
                 m += masses[b, j]
             memo_inc[key] = _logit_clipped(0.5 * m + 0.5 * memo_cum[e + 1], pmin, pmax)
             memo_valid[key] = 1
-        f = out_f[c]
-        lo[f] = clamp(lo[f] + memo_inc[key], lmin, lmax)
-        obs[f] = True
+        _add_clamped(lo, obs, out_f[c], memo_inc[key], lmin, lmax, mode)
         a = e + 1
 
 
@@ -318,8 +327,8 @@ def beam_body(target, win, post, cum, memo, bits, masses, b, n, cx, cy, dx, dy, 
               t_hi, pmin, pmax, lmin, lmax, rasterizer, rule):  # fmt: skip
     """One beam of the batch kernel (its frame from :func:`_beam_window`, cell coordinates):
     free cells, window cells, rule. Returns its cell updates. Shared with the two-core
-    worker (:mod:`._two_core`), which runs it unchanged on the beams lying in its tile."""
-    lo, obs, _, _, _, _, _, _, width, height = target
+    second core's share of a batch, on composed maps (``MODE_COMPOSE``)."""
+    lo, obs, mode, _, _, _, _, _, width, height = target
     total = 0
     t1, ray, state = ray_start(cx, cy, dx, dy, 0.0, t_hi, width, height)
     inside = state[0] < t1
@@ -341,9 +350,10 @@ def beam_body(target, win, post, cum, memo, bits, masses, b, n, cx, cy, dx, dy, 
     if rule == THESIS:
         _thesis_rule(lo, obs, width, win, k, pmin, pmax, lmin, lmax, post)
     elif rasterizer == CENTER_POINT and first == 0:
-        _bayes_center_memo(lo, obs, width, win, k, masses, b, n, pmin, pmax, lmin, lmax, memo)
+        _bayes_center_memo(lo, obs, width, win, k, masses, b, n, pmin, pmax, lmin, lmax, memo,
+                           mode)  # fmt: skip
     else:
-        _bayes_direct(lo, obs, width, win, k, pmin, pmax, lmin, lmax, post)
+        _bayes_direct(lo, obs, width, win, k, pmin, pmax, lmin, lmax, post, mode)
     return total
 
 
@@ -358,11 +368,14 @@ def _make_kernels(stamp):
                            rasterizer, rule, fs, ks):  # fmt: skip
         """Apply every beam in order to the grid ``log_odds``/``observed`` (2-D, C order);
         returns the number of cell updates. ``free_value`` is
-        ``logit(clip(free_probability))``; ``fs``/``ks`` are scratch (:func:`_split_scratch`)."""
+        ``logit(clip(free_probability))``; ``fs``/``ks`` are scratch (:func:`_split_scratch`).
+        A 3-D ``log_odds`` (height, width, 3) holds composed maps (``bayes`` only, see
+        :func:`._traverse.compose_add`): the beams are composed into them, to be applied to
+        a grid by :func:`merge_composed`."""
         if stamp < 0:
             return -1
-        height, width = log_odds.shape
-        lo = log_odds.reshape(width * height)
+        height, width = observed.shape
+        lo = log_odds.reshape(log_odds.size)
         obs = observed.reshape(width * height)
         win, post, cum, memo = _split_scratch(fs, ks, masses.shape[1])
         memo[4][0] = -1
@@ -370,6 +383,8 @@ def _make_kernels(stamp):
         # free cells in float32, the grid's own precision: the column loop needs no
         # conversions (two float32 summed and rounded once give the float64 sum rounded)
         mode = MODE_ADD if rule == BAYES else MODE_SET
+        if log_odds.ndim == 3:
+            mode = MODE_COMPOSE
         value = np.float32(free_value if rule == BAYES else clamp(free_value, lmin, lmax))
         target = (lo, obs, mode, value, np.float32(lmin), np.float32(lmax), ks[:0], ks[:0],
                   width, height)  # fmt: skip
@@ -429,3 +444,20 @@ def _make_kernels(stamp):
 
 
 apply_beams_kernel, rasterize_one = _make_kernels(_TRAVERSE_STAMP)
+
+
+@njit(cache=True, nogil=True, _nrt=False)
+def merge_composed(log_odds, observed, cm, r0, r1, c0, c1):
+    """Apply the composed maps ``cm`` (height, width, 3) of rows ``r0:r1``, columns ``c0:c1``
+    to the grid (``L -> min(max(L + D, A), B)`` where a cell was updated, ``A > -inf``),
+    mark those cells observed, and reset their maps to the identity for the next batch."""
+    for iy in range(r0, r1):
+        for ix in range(c0, c1):
+            a = cm[iy, ix, 1]
+            if a != -np.inf:
+                x = log_odds[iy, ix] + cm[iy, ix, 0]
+                log_odds[iy, ix] = min(max(x, a), cm[iy, ix, 2])
+                observed[iy, ix] = True
+                cm[iy, ix, 0] = 0.0
+                cm[iy, ix, 1] = -np.inf
+                cm[iy, ix, 2] = np.inf

@@ -24,7 +24,9 @@ reported: a ray through a grid vertex only touches the two diagonal cells in a p
 A free-cell walk works on a ``target = (lo, obs, mode, value, lmin, lmax, out_ix, out_iy,
 width, height)``: flat log-odds and observed arrays and what to do with each cell (record
 it into ``out_ix/out_iy``, add ``value`` to it, or set it to ``value``; clamped to
-``[lmin, lmax]``).
+``[lmin, lmax]``). In ``MODE_COMPOSE`` ``lo`` holds three float32 per cell, the clamped
+additions composed into one map (:func:`compose_add`), for the second core's share of a
+batch (:mod:`framework.beam_update`).
 """
 
 from __future__ import annotations
@@ -49,11 +51,30 @@ flip rows)."""
 MODE_RECORD = 0
 MODE_ADD = 1
 MODE_SET = 2
+MODE_COMPOSE = 3
 
 
 @njit(cache=True, nogil=True, inline="always")
 def clamp(x, lo, hi):
     return min(max(x, lo), hi)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def compose_add(cm, f, value, lmin, lmax):
+    """Compose ``L -> clamp(L + value, lmin, lmax)`` after cell ``f``'s map in ``cm``.
+
+    A cell's map is ``L -> min(max(L + D, A), B)``, stored as ``cm[3f : 3f + 3] = (D, A,
+    B)``; the identity is ``(0, -inf, inf)``, and after an update ``A >= lmin``, which marks
+    the cell as updated (composing writes no ``observed`` mark). The family is closed under
+    composition with a clamped addition: ``clamp(min(max(L + D, A), B) + v) = min(max(L + D
+    + v, max(A + v, lmin)), min(max(B + v, lmin), lmax))``, as ``max`` distributes over
+    ``min``. So a batch applied to these maps and then to the grid
+    (:func:`framework.kernels._beam_update.merge_composed`) gives every cell the clamps the
+    one-core pass gives it, in the same order, only the sums rounded in another order."""
+    i = 3 * f
+    cm[i] = cm[i] + value
+    cm[i + 1] = max(cm[i + 1] + value, lmin)
+    cm[i + 2] = min(max(cm[i + 2] + value, lmin), lmax)
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -162,6 +183,8 @@ def free_walk(target, ray, state, n0, t1, t_stop, u_free):
             if mode == MODE_ADD:
                 lo[f] = clamp(lo[f] + value, lmin, lmax)
                 obs[f] = True
+            elif mode == MODE_COMPOSE:
+                compose_add(lo, f, value, lmin, lmax)
             elif mode == MODE_SET:
                 lo[f] = value
                 obs[f] = True
@@ -247,6 +270,35 @@ def _columns_add(lo, obs, k, walk, base, step, r_in, st_min, value, lmin, lmax):
         lo[c] = clamp(lc + value, lmin, lmax)
         obs[a] = True
         obs[c] = True
+        rows += r_out - r_in
+        r_in = r_next
+        big_y += d_y
+        base += step
+    return k + abs(rows), r_in
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _columns_compose(cm, k, walk, base, step, r_in, st_min, value, lmin, lmax):
+    """:func:`_columns_add` on composed maps (:func:`compose_add`): both cells' maps are
+    loaded before either is stored, so a one-cell column composes its update once. No
+    ``observed`` marks: a composed cell is one whose ``A`` is no longer ``-inf``."""
+    big_y, d_y, out_add, next_add, bits = walk
+    rows = 0
+    for _ in range(k):
+        r_out = (big_y + out_add) >> bits
+        r_next = (big_y + next_add) >> bits
+        fa = base + r_in * st_min
+        fc = base + r_out * st_min
+        a0, a1, a2 = np.uint64(3 * fa), np.uint64(3 * fa + 1), np.uint64(3 * fa + 2)
+        c0, c1, c2 = np.uint64(3 * fc), np.uint64(3 * fc + 1), np.uint64(3 * fc + 2)
+        da, aa, ba = cm[a0], cm[a1], cm[a2]
+        dc, ac, bc = cm[c0], cm[c1], cm[c2]
+        cm[a0] = da + value
+        cm[a1] = max(aa + value, lmin)
+        cm[a2] = min(max(ba + value, lmin), lmax)
+        cm[c0] = dc + value
+        cm[c1] = max(ac + value, lmin)
+        cm[c2] = min(max(bc + value, lmin), lmax)
         rows += r_out - r_in
         r_in = r_next
         big_y += d_y
@@ -342,6 +394,8 @@ def free_columns(target, ray, state, n0, bits, t_lim):
     base, step = maj * st_maj, s_maj * st_maj
     if mode == MODE_ADD:
         n, r_in = _columns_add(lo, obs, k, walk, base, step, r_in, st_min, value, lmin, lmax)
+    elif mode == MODE_COMPOSE:
+        n, r_in = _columns_compose(lo, k, walk, base, step, r_in, st_min, value, lmin, lmax)
     elif mode == MODE_SET:
         n, r_in = _columns_set(lo, obs, k, walk, base, step, r_in, st_min, value)
     else:

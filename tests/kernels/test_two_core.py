@@ -1,9 +1,10 @@
-"""Two-core mode of ``apply_beams`` (issue 7 item 2): spatial tiles, bit-identical to one core.
+"""Two-core mode of ``apply_beams`` (issue 7 item 2): the batch split in two, the second part
+composed into per-cell clamp maps on the second core, then applied to the grid.
 
-Every cell is owned by one tile and each tile applies the beams in batch order, so the grid
-must equal the one-core grid bit for bit, with clamps binding or not, for every rule and
-rasterizer, and the count of cell updates must be the same (no update lost or doubled).
-"""
+Every cell must get the updates and clamps it gets on one core, in the same order: the count
+of cell updates and the ``observed`` marks must be equal, the log-odds equal up to float32
+rounding (the sums are rounded in another order). A lost or doubled update, or clamps
+applied out of order, moves a cell by far more than that rounding (checked below)."""
 
 from __future__ import annotations
 
@@ -12,13 +13,14 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from numba import njit
 
 import framework.beam_update as bu
-from framework.beam_update import RASTERIZERS, UPDATE_RULES, BeamBatch, apply_beams, plan_threads
+from framework.beam_update import RASTERIZERS, BeamBatch, apply_beams, plan_threads
 from framework.grid import GridGeometry, OccupancyGrid
-from framework.kernels import _two_core
+from framework.kernels._traverse import compose_add
 from tests.kernels.test_update_rules import random_batch
 
 SETTINGS = settings(
@@ -28,6 +30,9 @@ GEOMETRIES = [
     GridGeometry(0.25, 17, 13, origin_x_m=-1.3, origin_y_m=0.7),
     GridGeometry(0.1, 60, 45),
 ]
+ROUNDING = 1e-4
+"""Float32 rounding allowed between one and two cores (log-odds of a few units summed over
+a few hundred updates at most); the smallest increment in these batches is far larger."""
 
 
 def start_grid(geometry: GridGeometry, seed: int, clamp: float) -> OccupancyGrid:
@@ -39,68 +44,90 @@ def start_grid(geometry: GridGeometry, seed: int, clamp: float) -> OccupancyGrid
     return grid
 
 
-def assert_bit_identical(one: OccupancyGrid, two: OccupancyGrid, n_one: int, n_two: int):
+def assert_same_updates(one: OccupancyGrid, two: OccupancyGrid, n_one: int, n_two: int):
     assert n_two == n_one
-    np.testing.assert_array_equal(two.log_odds, one.log_odds)
     np.testing.assert_array_equal(two.observed, one.observed)
+    np.testing.assert_allclose(two.log_odds, one.log_odds, rtol=0, atol=ROUNDING)
 
 
-def run_both(batch, grid, rasterizer, rule, free_p=0.3, repeats=1):
+def run_both(batch, grid, rasterizer, free_p=0.3, repeats=1, threads=2):
     one, two = grid.copy(), grid.copy()
     n_one = n_two = 0
     for _ in range(repeats):
-        kw = dict(rasterizer=rasterizer, rule=rule, free_probability=free_p)
+        kw = dict(rasterizer=rasterizer, rule="bayes", free_probability=free_p)
         n_one += apply_beams(one, batch, threads=1, **kw)
-        n_two += apply_beams(two, batch, threads=2, **kw)
+        n_two += apply_beams(two, batch, threads=threads, **kw)
     return one, two, n_one, n_two
 
 
-def positive_pdfs(batch: BeamBatch) -> BeamBatch:
-    """The batch with every pdf spread over at least three bins and mixed with a uniform
-    one: no cell probability comes near 0 or 1, so neither the probability clip nor the
-    log-odds clamp binds."""
-    masses = batch.masses.copy()
-    n_bins = np.maximum(batch.n_bins, 3).astype(np.int32)
-    for b, n in enumerate(n_bins):
-        masses[b, :n] = 0.8 * masses[b, :n] + 0.2 / n
-    return dataclasses.replace(batch, masses=masses, n_bins=n_bins)
+def smallest_increment(batch: BeamBatch, free_p: float) -> float:
+    """The smallest |log-odds increment| a window cell or a free cell can get from the
+    batch: ``logit(0.5 m_c + 0.5 cum_c)`` over every prefix of every pdf (a cell holding
+    several bins only gets larger masses) and the free-space increment."""
+    smallest = abs(math.log(free_p / (1 - free_p)))
+    for b, n in enumerate(batch.n_bins):
+        m = batch.masses[b, :n]
+        p = np.clip(0.5 * m + 0.5 * np.cumsum(m), 1e-12, 1 - 1e-12)
+        smallest = min(smallest, float(np.abs(np.log(p / (1 - p))).min()))
+    return smallest
+
+
+@njit(cache=True)
+def _compose_all(values, lmin, lmax):
+    cm = np.array([0.0, -np.inf, np.inf])
+    for v in values:
+        compose_add(cm, 0, v, lmin, lmax)
+    return cm
+
+
+@SETTINGS
+@given(
+    st.lists(st.floats(-3.0, 3.0), min_size=1, max_size=30),
+    st.floats(-6.0, 6.0),
+    st.floats(0.2, 4.0),
+)
+def test_a_composed_map_is_the_clamped_additions_in_order(values, start, half_width):
+    # the algebra the mode rests on: min(max(x + D, A), B) equals the clamped sums for any x
+    lmin, lmax = -half_width, half_width
+    d, a, b = _compose_all(np.array(values), lmin, lmax)
+    for x in (start, lmin, lmax, 0.0):
+        x = min(max(x, lmin), lmax)
+        expect = x
+        for v in values:
+            expect = min(max(expect + v, lmin), lmax)
+        assert min(max(x + d, a), b) == pytest.approx(expect, abs=1e-9)
 
 
 @SETTINGS
 @given(
     st.integers(0, 2**32 - 1),
     st.sampled_from(RASTERIZERS),
-    st.sampled_from(UPDATE_RULES),
     st.sampled_from([0.3, 0.55]),
     st.booleans(),
     st.sampled_from([0, 1]),
 )
-def test_random_batches_equal_one_core_unclamped(seed, rasterizer, rule, free_p, shared, geo):
-    # clamps far outside what the updates reach: nothing binds
+def test_random_batches_equal_one_core_unclamped(seed, rasterizer, free_p, shared, geo):
+    # clamps far outside what the updates reach (1e-12): no update lost against one core
     geometry = GEOMETRIES[geo]
-    batch = positive_pdfs(random_batch(seed, 40, geometry=geometry, shared_model=shared))
+    batch = random_batch(seed, 40, geometry=geometry, shared_model=shared)
     grid = start_grid(geometry, seed, 1e-12)
     grid.log_odds[...] = np.random.default_rng(seed).uniform(-3, 3, geometry.shape)
-    one, two, n1, n2 = run_both(batch, grid, rasterizer, rule, free_p)
-    lmin, lmax = grid.clamp_log_odds
-    # really unclamped: a cell holding a whole pdf gets p = 1, clipped; such draws are left out
-    assume(one.log_odds.min() > lmin + 1 and one.log_odds.max() < lmax - 1)
-    assert_bit_identical(one, two, n1, n2)
+    one, two, n1, n2 = run_both(batch, grid, rasterizer, free_p)
+    assert_same_updates(one, two, n1, n2)
 
 
 @pytest.mark.parametrize("rasterizer", RASTERIZERS)
-@pytest.mark.parametrize("rule", UPDATE_RULES)
-def test_random_batches_equal_one_core_with_clamps_binding(rasterizer, rule):
+def test_random_batches_equal_one_core_with_clamps_binding(rasterizer):
     # narrow clamps and the same batch three times: many updates hit the limits, and the
-    # result depends on each cell's order of updates, which the tiles keep
+    # result depends on each cell's order of updates, which the composed maps keep
     for seed in range(12):
         geometry = GEOMETRIES[seed % 2]
         batch = random_batch(100 + seed, 60, geometry=geometry, shared_model=seed % 3 == 0)
         grid = start_grid(geometry, seed, 0.2)
-        one, two, n1, n2 = run_both(batch, grid, rasterizer, rule, repeats=3)
+        one, two, n1, n2 = run_both(batch, grid, rasterizer, repeats=3)
         lmin, lmax = grid.clamp_log_odds
         assert (one.log_odds == np.float32(lmin)).any() or (one.log_odds == np.float32(lmax)).any()
-        assert_bit_identical(one, two, n1, n2)
+        assert_same_updates(one, two, n1, n2)
 
 
 def scans(geometry: GridGeometry, n_scans: int, seed: int, range_m: float = 2.0) -> BeamBatch:
@@ -125,55 +152,48 @@ def scans(geometry: GridGeometry, n_scans: int, seed: int, range_m: float = 2.0)
     )
 
 
-@pytest.mark.parametrize("rasterizer", RASTERIZERS)
-@pytest.mark.parametrize("rule", UPDATE_RULES)
-def test_every_cut_gives_the_one_core_grid(rasterizer, rule):
-    # the tiles' ownership logic on its own: each column border of a small grid as the cut
+def test_a_lost_update_would_show_far_above_the_rounding():
+    # the tolerance can tell: the batch without its last beam differs by far more
+    geometry = GridGeometry(0.1, 60, 45)
+    batch = scans(geometry, 4, seed=2)
+    assert smallest_increment(batch, 0.3) > 20 * ROUNDING
+    one, two, n1, n2 = run_both(batch, start_grid(geometry, 3, 0.1), "center_point")
+    assert_same_updates(one, two, n1, n2)
+    fields = ("origins_m", "angles_rad", "window_start_m", "masses", "n_bins")
+    short = dataclasses.replace(batch, **{f: getattr(batch, f)[:-1] for f in fields})
+    lost = start_grid(geometry, 3, 0.1)
+    apply_beams(lost, short, threads=2)
+    assert np.abs(lost.log_odds - one.log_odds).max() > 20 * ROUNDING
+
+
+def test_every_split_gives_the_one_core_grid():
+    # the split and the box on their own: each beam index of a small batch as the split
     geometry = GridGeometry(0.1, 31, 23)
-    batch = scans(geometry, 3, seed=4, range_m=1.5)
+    batch = random_batch(7, 30, geometry=geometry)  # origins inside and outside the grid
     grid = start_grid(geometry, 1, 0.15)
     one = grid.copy()
-    n_one = apply_beams(one, batch, rasterizer=rasterizer, rule=rule, threads=1)
-    args_grid = grid.copy()
-    plan = plan_threads(geometry, batch, rule, 2)
-    for split in range(1, geometry.width):
-        barriers = np.zeros(len(batch), np.bool_)
-        if rule == "thesis":
-            _two_core.mark_barriers(plan.ranges, split, barriers)
-        box = (0, geometry.height, split, geometry.width)  # tile 1's part for this cut
-        cut = dataclasses.replace(plan, split=split, barriers=barriers, box=box)
-        two = args_grid.copy()
-        n_two = tiles(two, batch, rasterizer, rule, cut)
-        assert_bit_identical(one, two, n_one, n_two)
+    n_one = apply_beams(one, batch, threads=1)
+    for split in range(1, len(batch)):
+        plan = bu.ThreadPlan(2, split, (0.0, 0.0), bu._box(batch, geometry, split))
+        two = grid.copy()
+        n_two = bu._apply_two_cores(_args(two, batch), batch, geometry, plan)
+        assert_same_updates(one, two, n_one, n_two)
+        cm, _ = bu._composed_maps(geometry.shape)
+        # the box held every composed cell: the merge reset all of them to the identity
+        assert (cm[..., 0] == 0).all() and (cm[..., 1] == -np.inf).all()
+        assert (cm[..., 2] == np.inf).all()
 
 
-def tiles(grid, batch, rasterizer, rule, plan) -> int:
-    """``apply_beams(threads=2)`` with a given plan (the cut is normally chosen for balance)."""
+def _args(grid: OccupancyGrid, batch: BeamBatch) -> tuple:
+    """``apply_beams``'s kernel arguments for ``bayes``/``center_point``, free p 0.3."""
     g = grid.geometry
-    r_code, u_code = bu._codes(rasterizer, rule)
     lo, hi = grid.clamp_log_odds
-    args = (grid.log_odds, grid.observed, batch.origins_m, batch.angles_rad,
+    r_code, u_code = bu._codes("center_point", "bayes")
+    return (grid.log_odds, grid.observed, batch.origins_m, batch.angles_rad,
             batch.window_start_m, batch.masses, batch.n_bins, float(g.origin_x_m),
             float(g.origin_y_m), float(g.resolution_m), batch.bin_width_m,
             math.log(0.3 / 0.7), float(grid.clamp_min), float(grid.clamp_max), float(lo),
             float(hi), r_code, u_code)  # fmt: skip
-    return bu._apply_two_tiles(args, batch, g, plan)
-
-
-def test_scans_exercise_crossing_beams_and_barriers():
-    # the cases the tiles must get right are present in the batches above
-    geometry = GridGeometry(0.1, 60, 45)
-    batch = scans(geometry, 4, seed=2)
-    plan = plan_threads(geometry, batch, "thesis", 2)
-    assert 0 < plan.crossing < len(batch)
-    assert plan.barriers.sum() > 0
-    steep = np.abs(np.sin(batch.angles_rad)) > np.abs(np.cos(batch.angles_rad))
-    crossing = (plan.ranges[:, 0] < plan.split) & (plan.split <= plan.ranges[:, 1])
-    assert (crossing & steep).any() and (crossing & ~steep).any()
-    for rule in UPDATE_RULES:
-        for rasterizer in RASTERIZERS:
-            grid = start_grid(geometry, 3, 0.1)
-            assert_bit_identical(*run_both(batch, grid, rasterizer, rule, repeats=2))
 
 
 def test_auto_keeps_small_batches_on_one_core_and_splits_large_ones():
@@ -183,24 +203,37 @@ def test_auto_keeps_small_batches_on_one_core_and_splits_large_ones():
     large = scans(geometry, 40, seed=5, range_m=5.0)
     plan = plan_threads(geometry, large, "bayes", "auto")
     assert plan.threads == (2 if bu._usable_cpus() >= 2 else 1)
-    left, right = plan.cost_tiles
-    assert max(left, right) < 0.6 * plan.cost_one_core
-    one, two, n1, n2 = run_both(large, OccupancyGrid(geometry), "center_point", "bayes")
-    three = OccupancyGrid(geometry)
-    n3 = apply_beams(three, large, threads="auto")
-    assert_bit_identical(one, two, n1, n2)
-    assert_bit_identical(one, three, n1, n3)
+    first, second = plan.cost
+    assert abs(first - bu.COMPOSE_COST * second) < 0.05 * (first + second)
+    assert plan_threads(geometry, large, "thesis", "auto").threads == 1
+    one, two, n1, n2 = run_both(large, OccupancyGrid(geometry), "center_point")
+    assert_same_updates(one, two, n1, n2)
+    one, three, n1, n3 = run_both(large, OccupancyGrid(geometry), "center_point", threads="auto")
+    assert_same_updates(one, three, n1, n3)
 
 
-def test_threads_setting_is_checked():
+def test_thesis_on_two_cores_is_refused_and_threads_checked():
     grid = OccupancyGrid(GEOMETRIES[0])
+    with pytest.raises(ValueError, match="threads=2 needs rule 'bayes'"):
+        apply_beams(grid, random_batch(0, 3), rule="thesis", threads=2)
     with pytest.raises(ValueError, match="threads"):
         apply_beams(grid, random_batch(0, 3), threads=3)  # type: ignore[arg-type]
 
 
-def test_one_column_grid_runs_on_one_core():
+def test_one_beam_and_one_column_grid():
     geometry = GridGeometry(0.1, 1, 30)
     batch = BeamBatch([[0.05, 0.05]], [math.pi / 2], [1.0], [[0.5, 0.5]], [2], 0.1)
-    one, two, n1, n2 = run_both(batch, OccupancyGrid(geometry), "center_point", "bayes")
-    assert_bit_identical(one, two, n1, n2)
+    one, two, n1, n2 = run_both(batch, OccupancyGrid(geometry), "center_point")
+    assert_same_updates(one, two, n1, n2)
     assert n1 > 0
+
+
+def test_a_fusion_config_refuses_two_cores_with_the_thesis_rule():
+    from pydantic import ValidationError
+
+    from framework.fusion.base import FusionConfig
+
+    assert FusionConfig(rule="bayes", threads=2).threads == 2
+    assert FusionConfig(rule="thesis", threads="auto").threads == "auto"
+    with pytest.raises(ValidationError, match="threads: 2 needs rule: bayes"):
+        FusionConfig(rule="thesis", threads=2)
