@@ -31,31 +31,19 @@ def _to_vehicle(pose: Pose2D, xy: np.ndarray) -> np.ndarray:
     return np.column_stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]])
 
 
-def _segments_meet_rect(p0: np.ndarray, p1: np.ndarray, rect: Rect) -> np.ndarray:
-    """Liang-Barsky: whether each segment ``p0 -> p1`` ``(n, 2)`` meets the rectangle."""
-    d = p1 - p0
-    t0, t1 = np.zeros(len(p0)), np.ones(len(p0))
-    ok = np.ones(len(p0), dtype=bool)
-    for axis, lo, hi in ((0, rect[0], rect[1]), (1, rect[2], rect[3])):
-        q, dq = p0[:, axis], d[:, axis]
-        flat = dq == 0.0
-        ok &= ~flat | ((q >= lo) & (q <= hi))
-        with np.errstate(divide="ignore", invalid="ignore"):
-            ta, tb = (lo - q) / dq, (hi - q) / dq
-        t0 = np.where(flat, t0, np.maximum(t0, np.minimum(ta, tb)))
-        t1 = np.where(flat, t1, np.minimum(t1, np.maximum(ta, tb)))
-    return ok & (t0 <= t1)
-
-
-def _point_in_polygons(pt: np.ndarray, edges: np.ndarray, starts: np.ndarray) -> np.ndarray:
-    """Crossing-number test of one point against each polygon (edges grouped by ``starts``)."""
-    x0, y0, x1, y1 = edges.T
-    straddle = (y0 > pt[1]) != (y1 > pt[1])
-    with np.errstate(divide="ignore", invalid="ignore"):
-        x_cross = x0 + (pt[1] - y0) * (x1 - x0) / (y1 - y0)
-    crossings = (straddle & (pt[0] < x_cross)).astype(np.int64)
-    odd: np.ndarray = np.add.reduceat(crossings, starts) % 2 == 1
-    return odd
+def _segment_meets_rect(u0: float, v0: float, u1: float, v1: float, rect: Rect) -> bool:
+    """Liang-Barsky: whether the segment ``(u0, v0) -> (u1, v1)`` (vehicle frame, metres)
+    meets the rectangle (boundary included)."""
+    t0, t1 = 0.0, 1.0
+    for q, dq, lo, hi in ((u0, u1 - u0, rect[0], rect[1]), (v0, v1 - v0, rect[2], rect[3])):
+        if dq == 0.0:
+            if not lo <= q <= hi:
+                return False
+            continue
+        ta, tb = (lo - q) / dq, (hi - q) / dq
+        t0 = max(t0, min(ta, tb))
+        t1 = min(t1, max(ta, tb))
+    return t0 <= t1
 
 
 class FootprintContact:
@@ -66,14 +54,13 @@ class FootprintContact:
         self.world, self.rect = world, rect
         self._corners = np.array([(rect[a], rect[b]) for a in (0, 1) for b in (2, 3)])
         polys = world.polygons
-        self._edges = np.vstack([p.edges for p in polys]) if polys else np.empty((0, 4))
-        sizes = np.array([len(p.vertices) for p in polys], dtype=np.int64)
-        self._starts = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64)
-        self._owner = np.repeat(np.arange(len(sizes)), sizes)
-        self._n_polygons = len(sizes)
+        self._n_polygons = len(polys)
         self.reach_m = float(np.max(np.hypot(self._corners[:, 0], self._corners[:, 1])))
         self._corner_list = [(float(u), float(v)) for u, v in self._corners]
         self._bboxes = [tuple(float(v) for v in p.bbox) for p in polys]
+        # each polygon's edges (x0, y0, x1, y1), world metres, as plain floats: the exact
+        # test runs on the broad phase's few candidates, where numpy on 2-vectors costs more
+        self._poly_edges = [[tuple(float(v) for v in e) for e in p.edges] for p in polys]
         self._rings = [
             (float(c.center[0]), float(c.center[1]), c.r_in, c.r_out) for c in world.circles
         ]
@@ -114,18 +101,28 @@ class FootprintContact:
         return None
 
     def _polygon(self, pose: Pose2D, candidates: list[int]) -> str | None:
+        """The first candidate polygon (lowest index) with an edge that meets the footprint,
+        or that holds the footprint's first corner (crossing-number test): the exact test,
+        edge by edge in the vehicle frame, on the broad phase's candidates only."""
         if self._n_polygons == 0 or not candidates:
             return None
-        e = self._edges
-        local = np.hstack([_to_vehicle(pose, e[:, :2]), _to_vehicle(pose, e[:, 2:])])
-        meets = _segments_meet_rect(local[:, :2], local[:, 2:], self.rect)
-        hit = np.bincount(self._owner[meets], minlength=self._n_polygons) > 0
-        hit |= _point_in_polygons(self._corners[0], local, self._starts)
-        keep = np.zeros(self._n_polygons, dtype=bool)
-        keep[candidates] = True
-        hit &= keep  # the others are provably clear (broad phase)
-        if not hit.any():
-            return None
-        j = int(np.argmax(hit))
-        x0, y0, x1, y1 = self.world.polygons[j].bbox
-        return f"polygon {j} with bbox [{x0:.3f}, {y0:.3f}, {x1:.3f}, {y1:.3f}]"
+        c, s = float(np.cos(pose.theta)), float(np.sin(pose.theta))  # as _to_vehicle
+        px, py = pose.x, pose.y
+        rect = self.rect
+        cu, cv = self._corner_list[0]
+        for j in candidates:
+            inside = False
+            for x0, y0, x1, y1 in self._poly_edges[j]:
+                dx0, dy0, dx1, dy1 = x0 - px, y0 - py, x1 - px, y1 - py
+                u0, v0 = c * dx0 + s * dy0, -s * dx0 + c * dy0  # the edge, vehicle frame
+                u1, v1 = c * dx1 + s * dy1, -s * dx1 + c * dy1
+                if _segment_meets_rect(u0, v0, u1, v1, rect):
+                    break
+                if (v0 > cv) != (v1 > cv) and cu < u0 + (cv - v0) * (u1 - u0) / (v1 - v0):
+                    inside = not inside
+            else:
+                if not inside:
+                    continue
+            x0, y0, x1, y1 = self.world.polygons[j].bbox
+            return f"polygon {j} with bbox [{x0:.3f}, {y0:.3f}, {x1:.3f}, {y1:.3f}]"
+        return None

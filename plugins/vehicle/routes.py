@@ -193,9 +193,16 @@ class Polyline:
         """Arc length of the point nearest ``xy`` on the segments covering [s_from, s_to]."""
         best_d, best_s = math.inf, s_from
         x, y = float(xy[0]), float(xy[1])
+        segs, cum, total, loop = self._segs, self._cum, self.total_m, self.loop
+        last = len(segs) - 1
         for g in range(self._index(s_from), self._index(s_to) + 1):
-            i, s0 = self._segment(g)
-            ax, ay, dx, dy, n = self._segs[i]
+            if loop:  # as _segment(g), inlined: this runs every simulation step
+                lap, i = divmod(g, last + 1)
+                s0 = lap * total + cum[i]
+            else:
+                i = min(max(g, 0), last)
+                s0 = cum[i]
+            ax, ay, dx, dy, n = segs[i]
             u = ((x - ax) * dx + (y - ay) * dy) / (n * n)
             u = min(max(u, 0.0), 1.0)
             d = math.hypot(ax + u * dx - x, ay + u * dy - y)

@@ -331,7 +331,10 @@ class CarLikeVehicle(Vehicle):
         )
 
     def _forget_before(self, stamp_ns: int) -> None:
-        k = bisect.bisect_left([s.t1_ns for s in self._steps], stamp_ns)
+        """Drop the steps that end before ``stamp_ns`` (the last step is always kept)."""
+        # every step ends step_ns after it starts: the first step with t1_ns >= stamp_ns is
+        # the first with t0_ns >= stamp_ns - step_ns
+        k = bisect.bisect_left(self._t0s, stamp_ns - self.step_ns)
         k = min(k, len(self._steps) - 1)
         if k > 0:
             del self._steps[:k]
