@@ -12,10 +12,73 @@ them for now; the numpy references they are tested against live in ``tests/sim``
 
 from __future__ import annotations
 
+import math
+from typing import NamedTuple
+
 import numba
 import numpy as np
 
 _SEGMENT_PARAM_EPS = 1e-12  # a ray through a shared vertex must hit one of its two edges
+
+
+class RayScene(NamedTuple):
+    """Circles and segments laid out for :func:`_cast_kernel` (structure of arrays, metres):
+    every rim (outer rims, then the inner rims of annuli) as ``cx, cy, r``, every segment as
+    its start ``x0, y0`` and edge vector ``ex, ey``. Built once by :func:`prepare_scene` for
+    a scene cast many times (``World`` keeps one)."""
+
+    cx: np.ndarray
+    cy: np.ndarray
+    r: np.ndarray
+    x0: np.ndarray
+    y0: np.ndarray
+    ex: np.ndarray
+    ey: np.ndarray
+
+
+def prepare_scene(circles: np.ndarray, segments: np.ndarray) -> RayScene:
+    """The :class:`RayScene` of ``circles`` ``(k, 4)`` and ``segments`` ``(E, 4)`` (rows as in
+    :func:`cast_rays`); raises ``ValueError`` if any is not finite."""
+    circ = np.asarray(circles, dtype=np.float64).reshape(-1, 4)
+    segs = np.asarray(segments, dtype=np.float64).reshape(-1, 4)
+    if not (np.all(np.isfinite(circ)) and np.all(np.isfinite(segs))):
+        raise ValueError("circles and segments must be finite")
+    inner = circ[circ[:, 2] > 0]
+    rims = np.vstack([circ[:, [0, 1, 3]], inner[:, [0, 1, 2]]]).reshape(-1, 3)
+    cx, cy, r = (np.ascontiguousarray(col) for col in rims.T)
+    return RayScene(
+        cx,
+        cy,
+        r,
+        np.ascontiguousarray(segs[:, 0]),
+        np.ascontiguousarray(segs[:, 1]),
+        segs[:, 2] - segs[:, 0],
+        segs[:, 3] - segs[:, 1],
+    )
+
+
+def _checked_rays(
+    origins: np.ndarray, angles_rad: np.ndarray, max_range_m: float | np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Origins ``(n, 2)``, angles ``(n,)`` and per-ray maximum ranges ``(n,)`` (float64,
+    contiguous), or ``ValueError`` for bad shapes, non-finite rays or a negative range."""
+    org = np.asarray(origins, dtype=np.float64)
+    ang = np.asarray(angles_rad, dtype=np.float64)
+    if org.ndim != 2 or org.shape[1] != 2 or ang.shape != (len(org),):
+        raise ValueError(f"need origins (n, 2) and angles (n,), got {org.shape}, {ang.shape}")
+    if not (np.isfinite(org).all() and np.isfinite(ang).all()):
+        raise ValueError("origins and angles must be finite")
+    if np.ndim(max_range_m) == 0:  # one range for all rays: checked once
+        r = float(max_range_m)
+        if math.isnan(r) or r < 0:
+            raise ValueError("max_range_m must be >= 0 (inf allowed)")
+        return org, ang, np.full(ang.shape, r)
+    max_r = np.ascontiguousarray(
+        np.broadcast_to(np.asarray(max_range_m, dtype=np.float64), ang.shape)
+    )
+    if np.any(np.isnan(max_r)) or np.any(max_r < 0):
+        raise ValueError("max_range_m must be >= 0 (inf allowed)")
+    return org, ang, max_r
 
 
 def cast_rays(
@@ -32,36 +95,25 @@ def cast_rays(
     rows ``x0, y0, x1, y1``; ``max_range_m`` scalar or ``(n,)``, inclusive. Surfaces only:
     a ray that starts inside a solid is not detected here (``World.raycast`` does that).
     """
-    org = np.asarray(origins, dtype=np.float64)
-    ang = np.asarray(angles_rad, dtype=np.float64)
-    if org.ndim != 2 or org.shape[1] != 2 or ang.shape != (len(org),):
-        raise ValueError(f"need origins (n, 2) and angles (n,), got {org.shape}, {ang.shape}")
-    if not (np.all(np.isfinite(org)) and np.all(np.isfinite(ang))):
-        raise ValueError("origins and angles must be finite")
-    max_r = np.ascontiguousarray(
-        np.broadcast_to(np.asarray(max_range_m, dtype=np.float64), ang.shape)
-    )
-    if np.any(np.isnan(max_r)) or np.any(max_r < 0):
-        raise ValueError("max_range_m must be >= 0 (inf allowed)")
-    circ = np.asarray(circles, dtype=np.float64).reshape(-1, 4)
-    segs = np.asarray(segments, dtype=np.float64).reshape(-1, 4)
-    if not (np.all(np.isfinite(circ)) and np.all(np.isfinite(segs))):
-        raise ValueError("circles and segments must be finite")
-    inner = circ[circ[:, 2] > 0]
-    rims = np.vstack([circ[:, [0, 1, 3]], inner[:, [0, 1, 2]]]).reshape(-1, 3)
-    cx, cy, r = (np.ascontiguousarray(col) for col in rims.T)
+    org, ang, max_r = _checked_rays(origins, angles_rad, max_range_m)
+    return _cast(org, ang, prepare_scene(circles, segments), max_r)
+
+
+def cast_rays_in_scene(
+    origins: np.ndarray, angles_rad: np.ndarray, scene: RayScene, max_range_m: float | np.ndarray
+) -> np.ndarray:
+    """:func:`cast_rays` against a scene prepared once (:func:`prepare_scene`)."""
+    org, ang, max_r = _checked_rays(origins, angles_rad, max_range_m)
+    return _cast(org, ang, scene, max_r)
+
+
+def _cast(org: np.ndarray, ang: np.ndarray, scene: RayScene, max_r: np.ndarray) -> np.ndarray:
     return _cast_kernel(
         np.ascontiguousarray(org[:, 0]),
         np.ascontiguousarray(org[:, 1]),
         np.cos(ang),
         np.sin(ang),
-        cx,
-        cy,
-        r,
-        np.ascontiguousarray(segs[:, 0]),
-        np.ascontiguousarray(segs[:, 1]),
-        segs[:, 2] - segs[:, 0],
-        segs[:, 3] - segs[:, 1],
+        *scene,
         max_r,
     )
 

@@ -17,7 +17,13 @@ from typing import Annotated, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
-from framework.sim.raycast import cast_rays, points_inside
+from framework.sim.raycast import (
+    RayScene,
+    cast_rays,
+    cast_rays_in_scene,
+    points_inside,
+    prepare_scene,
+)
 
 _MODEL_CONFIG = ConfigDict(extra="forbid", allow_inf_nan=False)
 
@@ -184,6 +190,13 @@ class World:
         self._polygon_starts = np.concatenate(
             [[0], np.cumsum([len(p.vertices) for p in self.polygons], dtype=np.int64)]
         ).astype(np.int64)
+        # the ray caster's layout of the obstacles, built once (None: not finite, so every
+        # raycast goes through cast_rays and raises there)
+        self._scene: RayScene | None
+        try:
+            self._scene = prepare_scene(self._circle_array, self._segments)
+        except ValueError:
+            self._scene = None
 
     @classmethod
     def from_config(cls, cfg: WorldConfig) -> World:
@@ -236,8 +249,13 @@ class World:
         starts inside an obstacle returns ``0.0``.
         """
         angles = np.asarray(angles_rad, dtype=np.float64).reshape(-1)
-        org = np.broadcast_to(np.asarray(origins, dtype=np.float64), (len(angles), 2))
-        dist = cast_rays(org, angles, self._circle_array, self._segments, max_range_m)
+        org = np.asarray(origins, dtype=np.float64)
+        if org.shape != (len(angles), 2):
+            org = np.broadcast_to(org, (len(angles), 2))
+        if self._scene is None:
+            dist = cast_rays(org, angles, self._circle_array, self._segments, max_range_m)
+        else:
+            dist = cast_rays_in_scene(org, angles, self._scene, max_range_m)
         dist[self.contains(org)] = 0.0
         return dist
 
