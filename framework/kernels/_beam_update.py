@@ -258,15 +258,17 @@ def _bayes_center_memo(lo, obs, width, win, k, masses, b, n, pmin, pmax, lmin, l
         a = e + 1
 
 
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, _nrt=False)
 def _thesis_rule(lo, obs, width, win, k, pmin, pmax, lmin, lmax, post):
     """Appendix C ``computePostDistr``: posterior ``P_c m_c`` of the window cells (every prior
     read before any write, as ``setPriorDistr`` does), normalised with the ``1e-4`` guard,
-    occupancy transform of the posterior, written over the cells."""
+    occupancy transform of the posterior, written over the cells. Out of line, as
+    :func:`_bayes_increments`: its ``exp`` and ``log`` calls would spill the beam loop's
+    registers. The prior's ``exp`` is taken in float32, the grid's precision."""
     out_f, out_m, _ = win
     s = 0.0
     for c in range(k):
-        prior = 1.0 / (1.0 + math.exp(-float(lo[out_f[c]])))
+        prior = 1.0 / (1.0 + math.exp(-lo[out_f[c]]))
         post[c] = prior * out_m[c]
         s += post[c]
     s = max(s, THESIS_MIN_EVIDENCE)
@@ -275,7 +277,8 @@ def _thesis_rule(lo, obs, width, win, k, pmin, pmax, lmin, lmax, post):
         f = out_f[c]
         q = post[c] / s
         cum += q
-        lo[f] = clamp(_logit_clipped(0.5 * q + 0.5 * cum, pmin, pmax), lmin, lmax)
+        p = clamp(0.5 * q + 0.5 * cum, pmin, pmax)
+        lo[f] = clamp(math.log(np.float32(p / (1.0 - p))), lmin, lmax)
         obs[f] = True
 
 
