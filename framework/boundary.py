@@ -74,15 +74,24 @@ def _shape_error(obs: Observation) -> str | None:
     return None
 
 
+def _all_finite(a: Any) -> bool:
+    """Whether every element of ``a`` (an array or array-like) is finite. A small float
+    array (a pose covariance, once per pose) is checked as Python floats: a third of the
+    time of the numpy reduction, same answer."""
+    if isinstance(a, np.ndarray) and a.dtype.kind == "f" and a.size <= 16:
+        return all(map(math.isfinite, a.ravel().tolist()))
+    return bool(np.all(np.isfinite(a)))
+
+
 def _value_error(obs: Observation) -> str | None:
     stamp = obs.stamp_ns
     if isinstance(stamp, bool) or not isinstance(stamp, int | np.integer):
         return f"stamp must be integer ns, got {type(stamp).__name__} {stamp!r}"
     if isinstance(obs, PoseObservation):
         p = obs.pose
-        if not all(math.isfinite(v) for v in (p.x, p.y, p.theta)):
+        if not (math.isfinite(p.x) and math.isfinite(p.y) and math.isfinite(p.theta)):
             return f"pose is not finite: {p}"
-        if obs.covariance is not None and not np.all(np.isfinite(obs.covariance)):
+        if obs.covariance is not None and not _all_finite(obs.covariance):
             return "pose covariance is not finite"
     return None
 
