@@ -147,6 +147,9 @@ class PentaxArraySensor(LogicalSensor):
     def __init__(self, config: PentaxArrayConfig, context: Any) -> None:
         super().__init__(config, context)
         self.origins, self.headings = mounting_from(config)
+        k, half = config.fusion_rays_per_beam, math.radians(config.beam_width_deg) / 2
+        # the fusion rays' angles about each boresight, radians (-half beam .. +half beam)
+        self._fusion_offsets = np.linspace(-half, half, k) if k > 1 else np.zeros(1)
         self.calibration = (
             default_calibration()
             if config.calibration is None
@@ -262,10 +265,8 @@ class PentaxArraySensor(LogicalSensor):
 
     def _view(self, stamp_ns: int, ranges: np.ndarray, valid: np.ndarray) -> RangeObservation:
         """The sensor view: each valid reading along ``fusion_rays_per_beam`` rays."""
-        cfg: PentaxArrayConfig = self.config
-        k = cfg.fusion_rays_per_beam
-        half = math.radians(cfg.beam_width_deg) / 2
-        offsets = np.linspace(-half, half, k) if k > 1 else np.zeros(1)
+        k = self.config.fusion_rays_per_beam
+        offsets = self._fusion_offsets
         n = int(valid.sum())
         return RangeObservation(
             stamp_ns,

@@ -99,12 +99,18 @@ class FaultInjector:
         self.counts: Counter[str] = Counter(dict.fromkeys(FAULT_KINDS, 0))
         self.log: list[FaultEvent] = []
         self.replies = 0
+        c = self.config
+        # no per-reply fault can ever fire (the config is frozen): the draws are skipped,
+        # as nothing else reads this generator
+        self._per_reply = max(c.garbage_p, c.bit_flip_p, c.drop_byte_p, c.delay_p) > 0.0
 
     def apply(self, frame: bytes, seq: int) -> Transmission:
         """The bytes to send for ``frame`` (SEQ ``seq``) and the delay before sending."""
         cfg, rng = self.config, self._rng
         index = self.replies
         self.replies += 1
+        if not self._per_reply:
+            return Transmission(bytes(frame), 0.0, True)
         # Fixed draws per reply: which faults fire never shifts the later random stream.
         u = rng.random(4)
         n_garbage = int(rng.integers(1, cfg.garbage_max_bytes + 1))
