@@ -29,6 +29,7 @@ BENCHMARKS = [
     "bench_recording_kill",
     "bench_soak",
     "bench_scanner",
+    "bench_cli",
 ]
 
 

@@ -6,11 +6,14 @@ from __future__ import annotations
 import argparse
 import signal
 import sys
+import time
 from collections.abc import Sequence
 from pathlib import Path
 
-from framework.config.paths import PathPolicy, add_path_option
-from framework.plugin_manager import PluginLoadError, Plugins, load_plugins
+_STARTED = time.perf_counter()  # before framework's imports: their cost is part of start-up
+
+from framework.config.paths import PathPolicy, add_path_option  # noqa: E402
+from framework.plugin_manager import PluginLoadError, Plugins, load_plugins  # noqa: E402
 
 
 def _load(strict: bool) -> Plugins:
@@ -59,6 +62,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     from framework.runner import Runner
 
     plugins: Plugins = args.plugins
+    imported = time.perf_counter()
     config = _read_config(args.pipeline, plugins)
     if config is None:
         return 2
@@ -84,6 +88,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(f"gridfuse run: {exc}", file=sys.stderr)
         return 2
     runner = Runner(asm, recorder, progress=sys.stderr)
+    assembled = time.perf_counter()
 
     def stop(signum: int, frame: object) -> None:
         """First SIGINT/SIGTERM: finish the current tick, then close as at the end; a second
@@ -104,6 +109,11 @@ def cmd_run(args: argparse.Namespace) -> int:
             signal.signal(sig, handler)
         recorder.close()
     print(summary.format())
+    print(
+        f"start-up         imports and plugins {imported - _STARTED:.3f} s, config and assembly "
+        f"{assembled - imported:.3f} s, kernels {summary.startup_s:.3f} s (numba cache load or "
+        "compile)"
+    )
     if rrd is not None:
         print(f"recording        {rrd}  (open with: .venv/bin/rerun {rrd})")
     if args.json:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import shutil
 from pathlib import Path
 
@@ -138,6 +139,10 @@ def test_run_writes_json_png_and_recording(tmp_path, capsys):
     )
     out = capsys.readouterr().out
     assert "radial occupancy profile" in out and "10 turns" in out
+    # the start-up breakdown issue 7 asks for (bench_cli reads it)
+    start = re.search(r"start-up +imports and plugins ([\d.]+) s, config and assembly "
+                      r"([\d.]+) s, kernels ([\d.]+) s", out)  # fmt: skip
+    assert start is not None and all(float(v) > 0 for v in start.groups())
     data = json.loads(js.read_text())
     for key in ("observations", "drops", "wall_s", "sim_s", "realtime_factor", "metrics"):
         assert key in data
