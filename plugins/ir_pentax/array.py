@@ -46,6 +46,9 @@ STATUS_REASONS = (  # (flag, drop reason), first match wins
 )
 
 
+_STATUS_BITS = tuple((int(flag), why) for flag, why in STATUS_REASONS)
+
+
 class MountConfig(BaseModel):
     model_config = STRICT
     position_m: tuple[float, float] = Field(description="x forward, y left on the vehicle, m.")
@@ -289,15 +292,16 @@ class PentaxArraySensor(LogicalSensor):
             table_status = np.zeros(N_SENSORS, dtype=np.uint8)
         else:
             ranges, table_status = self.calibration.convert_each(raw, cfg.conversion)
-        flags = np.asarray(status, dtype=np.int64)
-        reasons: list[str | None] = [None] * N_SENSORS
-        for flag, why in STATUS_REASONS:  # first match wins
-            for i in np.flatnonzero(flags & int(flag)):
-                reasons[i] = reasons[i] or why
+        flags = np.asarray(status, dtype=np.int64).tolist()
+        reasons: list[str | None] = [
+            next((why for flag, why in _STATUS_BITS if f & flag), None)  # first match wins
+            for f in flags
+        ]
+        range_list, table_list = ranges.tolist(), np.asarray(table_status).tolist()
         valid = np.zeros(N_SENSORS, dtype=bool)
         for i, reason in enumerate(reasons):
             if reason is None:
-                reason = _range_reason(float(ranges[i]), int(table_status[i]))
+                reason = _range_reason(range_list[i], int(table_list[i]))
             else:
                 ranges[i] = np.nan  # the device flagged it: not a reading
             if reason is None:

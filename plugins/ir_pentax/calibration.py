@@ -32,6 +32,7 @@ distance, as the thesis did (``gridfuse calibrate``).
 
 from __future__ import annotations
 
+import bisect
 import csv
 import json
 import math
@@ -111,9 +112,37 @@ def hermite(
     h = x1 - x0
     t = (xq - x0) / h
     t2, t3 = t * t, t * t * t
-    return (2 * t3 - 3 * t2 + 1) * y0 + (t3 - 2 * t2 + t) * h * m0 + (3 * t2 - 2 * t3) * y1 + (
-        t3 - t2
-    ) * h * m1
+    return (
+        (2 * t3 - 3 * t2 + 1) * y0
+        + (t3 - 2 * t2 + t) * h * m0
+        + (3 * t2 - 2 * t3) * y1
+        + (t3 - t2) * h * m1
+    )
+
+
+_KnotTable = tuple[list[float], list[float], list[float]]  # knots (raw), values (m), slopes
+
+
+def _convert_scan(v: list[float], tables: list[_KnotTable]) -> tuple[np.ndarray, np.ndarray]:
+    """``CalibrationTable.convert_each`` on plain floats: reading ``v[i]`` (raw counts) of
+    sensor ``i`` through its knot table -> ``(range_m, status)``. The same status rules, the
+    same knot interval (the count of knots at or below the reading, by bisection) and the
+    same :func:`hermite` arithmetic as the array path, so bit-identical; a scan has only
+    eight readings, where numpy's per-call cost dominates."""
+    out, status = [], []
+    for r, (x, y, m) in zip(v, tables, strict=True):
+        n = len(x)
+        if r < x[0]:
+            status.append(STATUS_TOO_NEAR)
+        elif not r <= x[n - 1]:  # NaN too
+            status.append(STATUS_BEYOND_RANGE)
+        else:
+            status.append(STATUS_OK)
+            j = min(max(bisect.bisect_right(x, r) - 1, 0), n - 2)
+            out.append(hermite(x[j], x[j + 1], y[j], y[j + 1], m[j], m[j + 1], r))
+            continue
+        out.append(math.nan)
+    return np.array(out, dtype=np.float64), np.array(status, dtype=np.uint8)
 
 
 def pchip_eval(x: np.ndarray, y: np.ndarray, m: np.ndarray, xq: np.ndarray) -> np.ndarray:
@@ -237,7 +266,7 @@ class SensorCalibration:
         its first entry, a calibration point inside the block moves to the next entry, and
         the cubic Hermite through the two entries around ``raw`` (their ranges and slopes)
         gives the range."""
-        block = (np.floor(raw / self.lut_step_raw) - math.floor(self.raw[0] / self.lut_step_raw))
+        block = np.floor(raw / self.lut_step_raw) - math.floor(self.raw[0] / self.lut_step_raw)
         block = np.clip(block, 0, len(self.lut_block) - 1).astype(np.intp)
         j = self.lut_block[block]
         last = len(self.lut_raw) - 2
@@ -286,6 +315,7 @@ class CalibrationTable:
             raise ValueError(f"duplicate sensor names: {dupes}")
         self.sensors: tuple[SensorCalibration, ...] = tuple(sensors)
         self._stacks: dict[str, tuple[np.ndarray, ...]] = {}  # see _stacked
+        self._scalar: dict[str, list[_KnotTable] | None] = {}  # see _scalar_tables
 
     @classmethod
     def from_points(
@@ -377,6 +407,9 @@ class CalibrationTable:
         v = np.asarray(raw, dtype=np.float64).reshape(-1)
         if len(v) != len(self.sensors):
             raise ValueError(f"need one reading per sensor ({len(self.sensors)}), got {len(v)}")
+        scalar = self._scalar_tables(method)
+        if scalar is not None:
+            return _convert_scan(v.tolist(), scalar)
         x, y, m, n = self._stacked(method)
         rows = np.arange(len(v))
         status = np.full(len(v), STATUS_OK, dtype=np.uint8)
@@ -388,6 +421,26 @@ class CalibrationTable:
         )
         out[status != STATUS_OK] = np.nan
         return out, status
+
+    def _scalar_tables(self, method: ConversionMethod) -> list[_KnotTable] | None:
+        """Every sensor's knots (raw), values (m) and slopes for ``method`` as float lists,
+        for :func:`_convert_scan`; None if some sensor's knots are not sorted (then the
+        array path's count of knots below a reading is not a bisection). Built once."""
+        key = f"scalar/{method}"
+        if key not in self._scalar:
+            tables: list[_KnotTable] | None = []
+            for c in self.sensors:
+                tx, ty, tm = (
+                    (c.lut_raw, c.lut_m, c.lut_slope) if method == "lookup_table"
+                    else (c.raw, c.distance_m, c.slopes)
+                )  # fmt: skip
+                knots = [float(k) for k in tx]
+                if any(b < a for a, b in zip(knots, knots[1:], strict=False)) or len(knots) < 2:
+                    tables = None
+                    break
+                tables.append((knots, [float(k) for k in ty], [float(k) for k in tm]))
+            self._scalar[key] = tables
+        return self._scalar[key]
 
     def _stacked(self, method: ConversionMethod) -> tuple[np.ndarray, ...]:
         """Every sensor's knots (raw), values (m) and slopes for ``method``, padded to one
