@@ -188,6 +188,7 @@ class CarLikeVehicle(Vehicle):
             math.radians(self.drive.steering_deg - STRAIGHT_DEG),
         )
         self._steps: list[_Step] = []
+        self._last_state: tuple[int, _Step, VehicleState] | None = None  # stamp, step, state
         self._t0s: list[int] = []
         self._end_ns = 0  # the grid has been run up to here
         self._advanced_ns = 0
@@ -263,7 +264,14 @@ class CarLikeVehicle(Vehicle):
                 f"state({stamp_ns}) is older than the history kept (history_s; from "
                 f"{self._t0s[0]} ns)"
             )
-        return self._steps[i].state(stamp_ns)
+        step = self._steps[i]
+        # the sensors of one tick ask for the same stamp: a step never changes once run
+        cached = self._last_state
+        if cached is not None and cached[0] == stamp_ns and cached[1] is step:
+            return cached[2]
+        state = step.state(stamp_ns)
+        self._last_state = (stamp_ns, step, state)
+        return state
 
     def true_pose(self, stamp_ns: int) -> Pose2D:
         return self.state(stamp_ns).pose
