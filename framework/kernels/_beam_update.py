@@ -258,27 +258,90 @@ def _bayes_center_memo(lo, obs, width, win, k, masses, b, n, pmin, pmax, lmin, l
         a = e + 1
 
 
-@njit(cache=True, nogil=True, _nrt=False)
-def _thesis_rule(lo, obs, width, win, k, pmin, pmax, lmin, lmax, post):
+_LN2 = math.log(2.0)
+_SQRT2_BITS = 0x3FF6A09E667F3BCD
+"""The float64 bit pattern of sqrt(2): mantissas above it are halved (exponent + 1)."""
+
+
+@njit(cache=True, nogil=True, inline="always", fastmath=True)
+def _exp_bounded(x):
+    """``e^x`` for ``|x| <= 40``: ``e^(x/64)`` by its Taylor series to degree 9 (``|x/64| <=
+    0.625``), squared six times; relative error below 2e-7. Plain arithmetic, so the loops
+    calling it vectorise (libm's ``exp`` does not)."""
+    y = x * (1.0 / 64.0)
+    p = 1.0 + y * (1.0 + y * (1.0 / 2.0 + y * (1.0 / 6.0 + y * (1.0 / 24.0 + y * (
+        1.0 / 120.0 + y * (1.0 / 720.0 + y * (1.0 / 5040.0 + y * (1.0 / 40320.0 + y * (
+            1.0 / 362880.0)))))))))  # fmt: skip
+    p = p * p
+    p = p * p
+    p = p * p
+    p = p * p
+    p = p * p
+    return p * p
+
+
+@njit(cache=True, nogil=True, _nrt=False, fastmath=True, error_model="numpy")
+def _scaled_sigmoids(x, m, k):
+    """``x[c] = m[c] * sigmoid(x[c])`` for ``c < k``: the posterior ``P_c m_c`` from the
+    prior's log-odds (clipped to +-40, where the sigmoid is 0 or 1 to 4e-18)."""
+    for c in range(k):
+        x[c] = m[c] / (1.0 + _exp_bounded(min(max(-x[c], -40.0), 40.0)))
+
+
+@njit(cache=True, nogil=True, _nrt=False, fastmath=True, error_model="numpy")
+def _logs(x, scratch, k):
+    """``x[c] = log(x[c])`` for positive normal ``x[c]``, ``c < k`` (``scratch``: ``k``
+    float64): exponent and mantissa from the bits (mantissa in ``[sqrt(1/2), sqrt(2))``),
+    ``log`` of the mantissa by the ``atanh`` series to degree 15 (error below 1e-12)."""
+    bits = x.view(np.int64)
+    for c in range(k):
+        b = bits[c]
+        mant = (b & 0x000FFFFFFFFFFFFF) | 0x3FF0000000000000
+        big = mant > _SQRT2_BITS
+        bits[c] = mant - (np.int64(1) << 52) * big
+        scratch[c] = ((b >> 52) & 0x7FF) - 1023 + big
+    for c in range(k):
+        m = x[c]
+        t = (m - 1.0) / (m + 1.0)
+        t2 = t * t
+        x[c] = scratch[c] * _LN2 + t * (2.0 + t2 * (2.0 / 3.0 + t2 * (2.0 / 5.0 + t2 * (
+            2.0 / 7.0 + t2 * (2.0 / 9.0 + t2 * (2.0 / 11.0 + t2 * (2.0 / 13.0 + t2 * (
+                2.0 / 15.0))))))))  # fmt: skip
+
+
+@njit(cache=True, nogil=True, _nrt=False, error_model="numpy")
+def _thesis_rule(lo, obs, width, win, k, pmin, pmax, lmin, lmax, post, scratch):
     """Appendix C ``computePostDistr``: posterior ``P_c m_c`` of the window cells (every prior
     read before any write, as ``setPriorDistr`` does), normalised with the ``1e-4`` guard,
-    occupancy transform of the posterior, written over the cells. Out of line, as
-    :func:`_bayes_increments`: its ``exp`` and ``log`` calls would spill the beam loop's
-    registers. The prior's ``exp`` is taken in float32, the grid's precision."""
+    occupancy transform of the posterior, written over the cells.
+
+    With ``Q_c = P_c m_c``, its running sum ``C_c`` and the guarded total ``S``, the
+    transformed posterior is ``p_c = (Q_c + C_c) / 2S`` and its odds ``(Q_c + C_c) / (2S -
+    Q_c - C_c)``: one division per cell, no normalisation pass; the odds are clipped to
+    those of ``[pmin, pmax]`` (a zero denominator, all the mass in the last cell, gives
+    ``inf``: ``pmax``). The sigmoids and logarithms are computed in vectorised passes over
+    the window (:func:`_scaled_sigmoids`, :func:`_logs`); the sums stay in order, outside
+    ``fastmath``. Out of line, as :func:`_bayes_increments`. ``post`` and ``scratch``: ``k``
+    float64 each."""
     out_f, out_m, _ = win
+    for c in range(k):
+        post[c] = lo[out_f[c]]
+    _scaled_sigmoids(post, out_m, k)
     s = 0.0
     for c in range(k):
-        prior = 1.0 / (1.0 + math.exp(-lo[out_f[c]]))
-        post[c] = prior * out_m[c]
         s += post[c]
-    s = max(s, THESIS_MIN_EVIDENCE)
+    two_s = 2.0 * max(s, THESIS_MIN_EVIDENCE)
+    odds_min = max(pmin / (1.0 - pmin), 1e-300)
+    odds_max = pmax / (1.0 - pmax)
     cum = 0.0
     for c in range(k):
-        f = out_f[c]
-        q = post[c] / s
+        q = post[c]
         cum += q
-        p = clamp(0.5 * q + 0.5 * cum, pmin, pmax)
-        lo[f] = clamp(math.log(np.float32(p / (1.0 - p))), lmin, lmax)
+        post[c] = clamp((q + cum) / (two_s - q - cum), odds_min, odds_max)
+    _logs(post, scratch, k)
+    for c in range(k):
+        f = out_f[c]
+        lo[f] = clamp(post[c], lmin, lmax)
         obs[f] = True
 
 
@@ -351,7 +414,7 @@ def beam_body(target, win, post, cum, memo, bits, masses, b, n, cx, cy, dx, dy, 
         k = exhaustive_walk(masses, b, n, qc, uw, cum, win, width, height, ray, state, t1)
     total += k
     if rule == THESIS:
-        _thesis_rule(lo, obs, width, win, k, pmin, pmax, lmin, lmax, post)
+        _thesis_rule(lo, obs, width, win, k, pmin, pmax, lmin, lmax, post, cum)
     elif rasterizer == CENTER_POINT and first == 0:
         _bayes_center_memo(lo, obs, width, win, k, masses, b, n, pmin, pmax, lmin, lmax, memo,
                            mode)  # fmt: skip

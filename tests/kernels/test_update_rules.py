@@ -243,3 +243,21 @@ def test_empty_batch_and_type_checks():
     grid.log_odds = grid.log_odds.astype(np.float64)
     with pytest.raises(ValueError, match="float32"):
         apply_beams(grid, random_batch(0, 2))
+
+
+def test_the_thesis_rules_vectorised_sigmoid_and_log_are_accurate():
+    # the thesis rule's own exp and log (plain arithmetic, so that its loops vectorise)
+    from framework.kernels._beam_update import _logs, _scaled_sigmoids
+
+    rng = np.random.default_rng(7)
+    x = np.concatenate([rng.uniform(-69.0, 69.0, 4000), [-40.0, 0.0, 40.0, -1e-9]])
+    m = rng.uniform(0.0, 1.0, x.shape[0])
+    got = x.copy()
+    _scaled_sigmoids(got, m, x.shape[0])
+    exact = m / (1.0 + np.exp(-x))
+    np.testing.assert_allclose(got, exact, rtol=2e-7, atol=5e-18)
+    y = np.exp(rng.uniform(-690.0, 690.0, 4000))
+    y[:4] = [1.0, 2.0, np.sqrt(2.0), 1e-300]
+    got = y.copy()
+    _logs(got, np.empty_like(y), y.shape[0])
+    np.testing.assert_allclose(got, np.log(y), rtol=0, atol=1e-12)
