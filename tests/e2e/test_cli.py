@@ -142,7 +142,10 @@ def test_run_writes_json_png_and_recording(tmp_path, capsys):
     # the start-up breakdown issue 7 asks for (bench_cli reads it)
     start = re.search(r"start-up +imports and plugins ([\d.]+) s, config and assembly "
                       r"([\d.]+) s, kernels ([\d.]+) s", out)  # fmt: skip
-    assert start is not None and all(float(v) > 0 for v in start.groups())
+    assert start is not None
+    imports, assembly, kernels = (float(v) for v in start.groups())
+    # kernels already loaded by an earlier test of this process may print 0.000
+    assert imports > 0 and assembly > 0 and kernels >= 0
     data = json.loads(js.read_text())
     for key in ("observations", "drops", "wall_s", "sim_s", "realtime_factor", "metrics"):
         assert key in data
