@@ -222,7 +222,7 @@ to the second thread and back costs tens of microseconds, the merge about a nano
 cell of its box, the kernel does about 240 k updates per millisecond."""
 FIXED_CELLS = 95.0
 """A beam's fixed cost in free-cell equivalents (about 600 cycles at 6.3 per cell)."""
-COMPOSE_COST = 1.05
+COMPOSE_COST = 1.34
 """Cost of a cell update on composed maps (three float32 per cell) against a plain one;
 the second core gets correspondingly fewer beams."""
 
