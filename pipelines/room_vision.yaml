@@ -44,6 +44,8 @@ sensors:
     camera: cam
     max_range_m: 5.0
     detector: {column_step_px: 32}   # 20 bearings per frame (see plugins/vision/README.md)
+    composite:                  # fig. 3.38: the snapshots of each vantage point stitched;
+      vantage_radius_m: 0.7     # 0.3 m between frames: three snapshots, about 20 degrees of turn
 
 fusion:
   kind: global_grid

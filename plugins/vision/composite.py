@@ -192,3 +192,39 @@ def log_composite(stream: rr.RecordingStream, sensor: str, comp: CylindricalComp
         first_stamp_ns=[comp.stamps_ns[0]],
     )  # fmt: skip
     stream.send_columns(path, indexes=t, columns=values)
+
+
+class VantageGroups:
+    """A run's snapshots grouped by vantage point, for the composites made during a run.
+
+    A group is consecutive snapshots whose camera centres lie within ``radius_m`` of its
+    first one (metres, in the plane). :meth:`add` returns the group a snapshot ends (it lies
+    outside the radius, or the group is full at ``max_snapshots``) when that group holds at
+    least ``min_snapshots``; :meth:`flush` the last one at the end of the run. Only the
+    current group's snapshots are kept."""
+
+    def __init__(self, radius_m: float, min_snapshots: int, max_snapshots: int) -> None:
+        if radius_m <= 0 or not 2 <= min_snapshots <= max_snapshots:
+            raise ValueError("need radius_m > 0 and 2 <= min_snapshots <= max_snapshots")
+        self.radius_m = radius_m
+        self.min_snapshots = min_snapshots
+        self.max_snapshots = max_snapshots
+        self._group: list[Snapshot] = []
+        self._first_xy: np.ndarray | None = None
+
+    def add(self, snap: Snapshot) -> list[Snapshot] | None:
+        xy = snap.camera_world()[0][:2]
+        done = None
+        if self._first_xy is not None and (
+            float(np.hypot(*(xy - self._first_xy))) > self.radius_m
+            or len(self._group) >= self.max_snapshots
+        ):
+            done = self.flush()
+        if not self._group:
+            self._first_xy = xy
+        self._group.append(snap)
+        return done
+
+    def flush(self) -> list[Snapshot] | None:
+        group, self._group, self._first_xy = self._group, [], None
+        return group if len(group) >= self.min_snapshots else None

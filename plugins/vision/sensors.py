@@ -10,7 +10,8 @@
   ``short_segment``, ``thick``, ``local_bump`` (spurious blobs), ``no_light_plane``,
   ``ambiguous_plane``, ``floor``, ``beyond_max_range``, ``duplicate_in_column``. It also
   consumes ``pose`` to find the vehicle pose at each image's stamp, and logs the images as
-  snapshots.
+  snapshots; with ``composite`` set, the snapshots taken from one vantage point are also
+  stitched into a cylindrical composite (fig. 3.38) and logged beside them.
 
 Both read the same rig (``rig:``, a YAML file relative to the pipeline; null: the default).
 """
@@ -27,6 +28,7 @@ from framework.observations import Observation, PoseObservation, RangeObservatio
 from framework.sensor_model_config import SensorModelConfig, build_sensor_model
 from framework.sensor_models import RangeSensorModel
 from framework.sensors import TOPIC_POSE, TOPIC_RANGE, LogicalSensor, Posting, SensorConfig
+from plugins.vision.composite import VantageGroups, build_composite, log_composite
 from plugins.vision.detector import StripeDetector
 from plugins.vision.observations import TOPIC_CAMERA, CameraFrame
 from plugins.vision.render import SceneLighting, StructuredLightRenderer
@@ -110,6 +112,22 @@ class DetectorConfig(BaseModel):
         return StripeDetector(**self.model_dump())
 
 
+class CompositeConfig(BaseModel):
+    """Composites of the snapshots taken from one vantage point, made during a run
+    (:class:`plugins.vision.composite.VantageGroups`)."""
+
+    model_config = STRICT
+    vantage_radius_m: float = Field(
+        0.5, gt=0, description="Snapshots whose camera centres lie this close to a group's "
+        "first one, m, belong to its vantage point.",
+    )  # fmt: skip
+    min_snapshots: int = Field(2, ge=2, description="Smallest group made into a composite.")
+    max_snapshots: int = Field(8, ge=2, description="A group is closed when this full.")
+    surface_range_m: float = Field(
+        3.0, gt=0, description="Radius of the cylinder the snapshots are warped onto, m."
+    )
+
+
 class StructuredLightRangeConfig(SensorConfig):
     kind: Literal["structured_light"] = Field(description="Stripes -> ranges (3.4.1).")
     camera: str = Field(description="Name of the sl_camera sensor whose frames it reads.")
@@ -129,6 +147,9 @@ class StructuredLightRangeConfig(SensorConfig):
     )
     snapshot_every_n_frames: int | None = Field(
         1, ge=1, description="Log one image in this many to the recording; null: none."
+    )
+    composite: CompositeConfig | None = Field(
+        None, description="Stitch the snapshots of each vantage point (fig. 3.38); null: no."
     )
 
 
@@ -167,6 +188,12 @@ class StructuredLightRangeSensor(LogicalSensor):
         self._poses = PoseBuffer()
         self._pending: list[CameraFrame] = []
         self._stream: Any = None
+        self.composites = 0
+        c = config.composite
+        self._groups = (
+            None if c is None else VantageGroups(c.vantage_radius_m, c.min_snapshots,
+                                                 c.max_snapshots)
+        )  # fmt: skip
 
     def sensor_model(self) -> RangeSensorModel:
         return self._model
@@ -191,9 +218,23 @@ class StructuredLightRangeSensor(LogicalSensor):
             if pose is None:  # older than every pose kept
                 self.context.drops.add(self.name, "snapshot_no_pose")
                 continue
-            log_snapshot(
-                self._stream, self.name, Snapshot(frame.stamp_ns, frame.image, self.camera, pose)
-            )
+            snap = Snapshot(frame.stamp_ns, frame.image, self.camera, pose)
+            log_snapshot(self._stream, self.name, snap)
+            if self._groups is not None:
+                self._log_composite(self._groups.add(snap))
+
+    def _log_composite(self, group: list[Snapshot] | None) -> None:
+        if group is None:
+            return
+        assert self.config.composite is not None
+        comp = build_composite(group, surface_range_m=self.config.composite.surface_range_m)
+        log_composite(self._stream, self.name, comp)
+        self.composites += 1
+
+    def close(self) -> None:
+        """The last vantage point's composite, if its group is large enough."""
+        if self._stream is not None and self._groups is not None:
+            self._log_composite(self._groups.flush())
 
     # -- the logical sensor -----------------------------------------------------------------
     def consume(self, topic: str, obs: Observation) -> list[Posting]:
@@ -243,7 +284,10 @@ class StructuredLightRangeSensor(LogicalSensor):
         )
 
     def counters(self) -> dict[str, int]:
-        return {"frames": self.frames, "points": self.points}
+        counters = {"frames": self.frames, "points": self.points}
+        if self._groups is not None:
+            counters["composites"] = self.composites
+        return counters
 
 
 def _duplicates(columns: np.ndarray, plane: np.ndarray, ok: np.ndarray) -> np.ndarray:

@@ -15,7 +15,13 @@ import rerun as rr
 from framework.geometry import Pose2D
 from framework.recording_readback import component_rows
 from framework.sim.world import World, WorldConfig
-from plugins.vision.composite import build_composite, composite_grid, log_composite, warp_snapshot
+from plugins.vision.composite import (
+    VantageGroups,
+    build_composite,
+    composite_grid,
+    log_composite,
+    warp_snapshot,
+)
 from plugins.vision.render import StructuredLightRenderer
 from plugins.vision.snapshots import Snapshot
 
@@ -146,3 +152,21 @@ def test_the_logged_composite_reads_back_from_the_recording(snapshots, tmp_path)
     assert abs(read["vantage_x_m"] - VANTAGE[0]) < 1e-9
     assert abs(read["bearing_left_rad"] - comp.bearing_left_rad) < 1e-12
     assert abs(read["bearing_right_rad"] - comp.bearing_right_rad) < 1e-12
+
+
+def test_snapshots_are_grouped_by_vantage_point(rig) -> None:
+    cam, _ = rig
+    image = np.zeros(cam.intrinsics.shape, np.uint8)
+
+    def snap(x: float) -> Snapshot:
+        return Snapshot(int(x * 1e9), image, cam, Pose2D(x, 0.0, 0.0))
+
+    groups = VantageGroups(radius_m=0.5, min_snapshots=2, max_snapshots=3)
+    done = [groups.add(snap(x)) for x in (0.0, 0.2, 0.4, 0.6, 2.0, 2.1, 2.2, 2.3, 2.4)]
+    made = [[s.vehicle_pose.x for s in g] for g in done if g is not None]
+    # 0.6 leaves the first group's radius; 2.0 ends a group of one (too small); 2.3 a full one
+    assert made == [[0.0, 0.2, 0.4], [2.0, 2.1, 2.2]]
+    assert [s.vehicle_pose.x for s in groups.flush()] == [2.3, 2.4]
+    assert groups.flush() is None
+    with pytest.raises(ValueError):
+        VantageGroups(radius_m=0.5, min_snapshots=3, max_snapshots=2)

@@ -55,6 +55,11 @@ def test_recording_holds_image_pinhole_pose_and_ranges(plugins, tmp_path) -> Non
                               "ambiguous_plane", "floor", "beyond_max_range",
                               "duplicate_in_column"}  # fmt: skip
     assert by_reason.get("short_segment", 0) > 0  # noise specks, counted
+    # room_vision.yaml stitches each vantage point's snapshots (0.7 m): the three frames
+    # lie 0.3 m apart, one group, made into a composite when the run closes
+    comp = component_rows(rrd, "world/cameras/vision/composite", "snapshots")
+    assert [(t, v[0]) for t, v in comp] == [(2_000_000_000, 3)]
+    assert summary.as_dict()["sensors"]["vision"]["composites"] == 1
 
 
 def test_ir_and_vision_beat_ir_alone_on_the_room(plugins, tmp_path) -> None:
