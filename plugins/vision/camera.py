@@ -120,7 +120,7 @@ class CameraModel:
         the points in front of the camera (z > 0 in the camera frame).
 
         OpenCV's model (``cv2.projectPoints`` with ``(k1, k2, p1, p2, k3)``), evaluated in
-        numpy: the same pixels to 1e-9 px, about 30 times faster on large point sets (a
+        numpy: the same pixels to 1e-9 px, about 6 times faster on large point sets (a
         composite warps a few hundred thousand per snapshot)."""
         pts = np.asarray(points_vehicle, np.float64).reshape(-1, 3)
         r = self.mount.rotation
