@@ -127,6 +127,7 @@ class Runner:
         t_start = time.perf_counter()
         fusion = self.asm.config.fusion
         warm_up(fusion.rasterizer, fusion.rule)  # numba compile or cache load, not run time
+        self.asm.fusion.warm_up()  # the strategy's own kernels (the opinion pool's blur)
         self.startup_s = time.perf_counter() - t_start
         t0 = time.perf_counter()
         self._log_static()

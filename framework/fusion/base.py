@@ -107,6 +107,10 @@ class FusionStrategy(ABC):
         """End of the run: compose what is still pending; True if the maps changed."""
         return False
 
+    def warm_up(self) -> None:  # noqa: B027
+        """Compile (or load from numba's cache) the kernels this strategy calls besides the
+        beam update's, before the run's clock starts (the runner counts it as start-up)."""
+
     @property
     def global_map(self) -> OccupancyGrid:
         return self.maps()["global"]

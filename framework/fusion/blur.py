@@ -46,8 +46,12 @@ point at distance ``r`` from ``c`` spreads along its arc with standard deviation
 ``r * sigma_theta``; the two resamplings add a little smoothing (about a tenth of a cell^2).
 Heading first, then position (the order the error model composes in).
 
-numpy only; cost ``O(cells * taps)`` for the position, ``O(samples log samples)`` for
-the heading.
+Implementation. ``P`` and ``Q`` go through every step together (they share each step's
+geometry: sample positions, bilinear weights, taps); the resamplings and the position
+convolution are numba loops (no temporary arrays), the angular convolution numpy's FFT.
+Cost ``O(cells * taps)`` for the position, ``O(samples log samples)`` for the heading.
+The numba loops evaluate the same expressions as the numpy formulation they replace (kept
+as the reference in ``tests/framework/test_blur.py``), so they agree to float rounding.
 """
 
 from __future__ import annotations
@@ -55,6 +59,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 
 _POLAR_STEP = 0.5  # cells: radial step and arc step at the farthest cell of the polar grid
 _MAX_POLAR_SAMPLES = 4_000_000  # beyond this the polar grid coarsens (very large grids)
@@ -84,6 +89,8 @@ def gaussian_kernel_1d(variance: float) -> np.ndarray:
     lo, hi = 1e-2, 2.0 * sd + 1.0  # variance(lo) ~ 0 < v < variance(hi), see the tests
     for _ in range(100):
         mid = 0.5 * (lo + hi)
+        if not lo < mid < hi:  # converged to adjacent floats: the rest would change nothing
+            break
         if float(kernel(mid) @ k2) < v:
             lo = mid
         else:
@@ -130,50 +137,105 @@ def position_passes(cov_cells2: np.ndarray) -> list[list[Tap]]:
 # -- the two blurs ------------------------------------------------------------------------
 
 
-def _convolve(x: np.ndarray, taps: list[Tap], fill: float) -> np.ndarray:
-    """``out[y] = sum w x[y - (dy, dx)]`` over ``taps``, ``x`` taken as ``fill`` off the grid."""
-    h, w = x.shape
-    acc = np.zeros_like(x)
-    off = np.zeros_like(x)  # weight that fell off the grid, added exactly (precision near 0)
-    rows, cols = np.arange(h), np.arange(w)
-    for dy, dx, weight in taps:
-        if abs(dy) >= h or abs(dx) >= w:
-            off += weight
-            continue
-        out_r = slice(max(dy, 0), h + min(dy, 0))
-        out_c = slice(max(dx, 0), w + min(dx, 0))
-        in_r = slice(max(-dy, 0), h + min(-dy, 0))
-        in_c = slice(max(-dx, 0), w + min(-dx, 0))
-        acc[out_r, out_c] += weight * x[in_r, in_c]
-        off_r = (rows - dy < 0) | (rows - dy >= h)
-        off_c = (cols - dx < 0) | (cols - dx >= w)
-        off += weight * (off_r[:, None] | off_c[None, :])
-    return acc + off * fill
+def _taps_arrays(taps: list[Tap]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``taps`` as three arrays (row shifts, column shifts, weights) for :func:`_convolve_pair`."""
+    dy = np.array([t[0] for t in taps], dtype=np.int64)
+    dx = np.array([t[1] for t in taps], dtype=np.int64)
+    wt = np.array([t[2] for t in taps], dtype=np.float64)
+    return dy, dx, wt
 
 
-def _sample_bilinear(x: np.ndarray, u: np.ndarray, v: np.ndarray, fill: float) -> np.ndarray:
-    """``x`` at continuous index coordinates (column ``u``, row ``v``), ``fill`` off the grid."""
-    h, w = x.shape
-    pad = np.pad(x, 1, constant_values=fill)
-    u0, v0 = np.floor(u), np.floor(v)
-    fu, fv = u - u0, v - v0
-    c0 = np.clip(u0.astype(np.int64), -1, w) + 1
-    r0 = np.clip(v0.astype(np.int64), -1, h) + 1
-    c1 = np.clip(u0.astype(np.int64) + 1, -1, w) + 1
-    r1 = np.clip(v0.astype(np.int64) + 1, -1, h) + 1
-    return (1 - fv) * ((1 - fu) * pad[r0, c0] + fu * pad[r0, c1]) + fv * (
-        (1 - fu) * pad[r1, c0] + fu * pad[r1, c1]
-    )
+@njit(cache=True, nogil=True)
+def _convolve_pair(
+    p: np.ndarray,
+    q: np.ndarray,
+    dy: np.ndarray,
+    dx: np.ndarray,
+    wt: np.ndarray,
+    fill_p: float,
+    fill_q: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``out[y] = sum_k wt[k] x[y - (dy[k], dx[k])]`` for ``x = p`` and ``x = q`` (cells,
+    ``[iy, ix]``), a cell off the grid taken as ``fill_p`` / ``fill_q``.
+
+    Per cell the taps are summed in their order; the weight of the taps that fall off the
+    grid is summed apart and times the fill added last (exact where the blur meets the
+    border; precision near 0)."""
+    h, w = p.shape
+    out_p = np.empty((h, w))
+    out_q = np.empty((h, w))
+    for iy in range(h):
+        for ix in range(w):
+            acc_p = 0.0
+            acc_q = 0.0
+            off = 0.0
+            for k in range(len(wt)):
+                sy = iy - dy[k]
+                sx = ix - dx[k]
+                if 0 <= sy < h and 0 <= sx < w:
+                    acc_p += wt[k] * p[sy, sx]
+                    acc_q += wt[k] * q[sy, sx]
+                else:
+                    off += wt[k]
+            out_p[iy, ix] = acc_p + off * fill_p
+            out_q[iy, ix] = acc_q + off * fill_q
+    return out_p, out_q
+
+
+def _padded(channels: np.ndarray, fills: np.ndarray, wrap: bool = False) -> np.ndarray:
+    """``channels`` (``(n, h, w)``) with a border of one cell at each channel's fill, for
+    :func:`_sample_bilinear`; ``wrap``: column 0 repeated after the last one first (a polar
+    grid, whose angle is periodic)."""
+    n, h, w = channels.shape
+    w_in = w + 1 if wrap else w
+    out = np.empty((n, h + 2, w_in + 2))
+    out[...] = fills[:, None, None]
+    out[:, 1 : h + 1, 1 : w + 1] = channels
+    if wrap:
+        out[:, 1 : h + 1, w + 1] = channels[:, :, 0]
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _sample_bilinear(padded: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Each channel of the grids ``padded`` (``(n, h + 2, w + 2)``: ``h x w`` grids inside a
+    border of one cell at their fill, :func:`_padded`) sampled bilinearly at the continuous
+    index coordinates (column ``u``, row ``v``, of the unpadded grid; equal shapes): cell
+    ``(r, c)`` is the value at the point ``(c, r)``, and beyond the grid by more than a cell
+    the value is the fill (indices clamped into the border). Returns ``(n,) + u.shape``.
+
+    All channels share each point's four corners and weights, so ``P`` and ``Q`` cost one
+    pass."""
+    n_ch, hp, wp = padded.shape
+    out = np.empty((n_ch, u.size))
+    uf = u.ravel()
+    vf = v.ravel()
+    for n in range(uf.size):
+        u0 = math.floor(uf[n])
+        v0 = math.floor(vf[n])
+        fu = uf[n] - u0
+        fv = vf[n] - v0
+        c0 = min(max(int(u0), -1), wp - 2) + 1
+        r0 = min(max(int(v0), -1), hp - 2) + 1
+        c1 = min(max(int(u0) + 1, -1), wp - 2) + 1
+        r1 = min(max(int(v0) + 1, -1), hp - 2) + 1
+        for k in range(n_ch):
+            x = padded[k]
+            out[k, n] = (1 - fv) * ((1 - fu) * x[r0, c0] + fu * x[r0, c1]) + fv * (
+                (1 - fu) * x[r1, c0] + fu * x[r1, c1]
+            )
+    return out.reshape((n_ch,) + u.shape)
 
 
 def _rotation_blur(
-    x: np.ndarray, var_rad2: float, center: tuple[float, float], fill: float
+    x: np.ndarray, var_rad2: float, center: tuple[float, float], fills: np.ndarray
 ) -> np.ndarray:
-    """``x`` averaged over rotations about ``center`` (continuous cell coordinates, x then y)
-    with normal angles of variance ``var_rad2``: resampled onto a polar grid about the centre,
-    convolved along the angle with a wrapped normal (by FFT: the angle is periodic), and
-    resampled back."""
-    h, w = x.shape
+    """The grids ``x`` (``(n, h, w)``, ``[k, iy, ix]``; off the grid channel ``k`` is
+    ``fills[k]``) averaged over rotations about ``center`` (continuous cell coordinates,
+    x then y) with normal angles of variance ``var_rad2`` (rad^2): resampled onto a polar
+    grid about the centre, convolved along the angle with a wrapped normal (by FFT: the angle
+    is periodic), and resampled back (module doc)."""
+    _, h, w = x.shape
     cx, cy = center
     r_max = max(math.hypot(a - cx, b - cy) for a in (0, w) for b in (0, h))
     step = max(_POLAR_STEP, r_max * math.sqrt(2.0 * math.pi / _MAX_POLAR_SAMPLES))
@@ -182,29 +244,34 @@ def _rotation_blur(
     d_th = 2.0 * math.pi / n_th
     radii = np.arange(n_r)[:, None] * step
     th = np.arange(n_th)[None, :] * d_th
-    polar = _sample_bilinear(x, cx + radii * np.cos(th) - 0.5, cy + radii * np.sin(th) - 0.5, fill)
+    u = cx + radii * np.cos(th) - 0.5
+    v = cy + radii * np.sin(th) - 0.5
+    polar = _sample_bilinear(_padded(x, fills), u, v)  # (n, n_r, n_th)
     freq = np.arange(n_th // 2 + 1)
-    spectrum = np.fft.rfft(polar, axis=1) * np.exp(-0.5 * var_rad2 * freq * freq)
-    polar = np.fft.irfft(spectrum, n=n_th, axis=1)
+    spectrum = np.fft.rfft(polar, axis=-1) * np.exp(-0.5 * var_rad2 * freq * freq)
+    polar = np.fft.irfft(spectrum, n=n_th, axis=-1)
     gx, gy = np.meshgrid(np.arange(w) + 0.5 - cx, np.arange(h) + 0.5 - cy)
     u = np.mod(np.arctan2(gy, gx), 2.0 * math.pi) / d_th
     v = np.hypot(gx, gy) / step
-    wrapped = np.concatenate([polar, polar[:, :1]], axis=1)  # column n_th is angle 0 again
-    return _sample_bilinear(wrapped, u, v, fill)
+    return _sample_bilinear(_padded(polar, fills, wrap=True), u, v)
 
 
-def _blur_probability(
-    x: np.ndarray,
-    fill: float,
+def _blur_probabilities(
+    p: np.ndarray,
+    q: np.ndarray,
+    fill_p: float,
+    fill_q: float,
     passes: list[list[Tap]],
     heading_var: float,
     center: tuple[float, float] | None,
-) -> np.ndarray:
+) -> tuple[np.ndarray, np.ndarray]:
+    """``P`` and ``Q`` (float64, ``[iy, ix]``) blurred: heading first, then each position
+    pass; off the grid they are ``fill_p`` and ``fill_q`` (the prior's)."""
     if heading_var > 0 and center is not None:
-        x = _rotation_blur(x, heading_var, center, fill)
+        p, q = _rotation_blur(np.stack([p, q]), heading_var, center, np.array([fill_p, fill_q]))
     for taps in passes:
-        x = _convolve(x, taps, fill)
-    return x
+        p, q = _convolve_pair(p, q, *_taps_arrays(taps), fill_p, fill_q)
+    return p, q
 
 
 def blur_log_odds(
@@ -248,9 +315,9 @@ def blur_log_odds(
         return lo.copy()
     l0 = float(prior_log_odds)
     p0, q0 = 1.0 / (1.0 + math.exp(-l0)), 1.0 / (1.0 + math.exp(l0))
+    p, q = _blur_probabilities(_expit(lo), _expit(-lo), p0, q0, passes, hv, center)
     # the FFT of the heading blur may leave -1e-17 where the truth is 0
-    p = np.maximum(_blur_probability(_expit(lo), p0, passes, hv, center), 0.0)
-    q = np.maximum(_blur_probability(_expit(-lo), q0, passes, hv, center), 0.0)
+    p, q = np.maximum(p, 0.0), np.maximum(q, 0.0)
     with np.errstate(divide="ignore"):
         out = np.log(p) - np.log(q)
     return np.clip(out, min(lo.min(), l0), max(lo.max(), l0))
@@ -339,3 +406,11 @@ def blur_covariance_parts(cov3: np.ndarray, scale: float = 1.0) -> tuple[np.ndar
     s2 = float(scale) ** 2
     xy = 0.5 * (c[:2, :2] + c[:2, :2].T) * s2
     return xy, max(float(c[2, 2]) * s2, 0.0)
+
+
+def warm_up_blur() -> None:
+    """Compile (or load from numba's cache) the blur's kernels: a heading and a correlated
+    position blur of a 6 x 6 grid (0.1 m cells)."""
+    lo = np.zeros((6, 6))
+    lo[2, 3] = 1.0
+    blur_log_odds(lo, 0.0, np.array([[0.01, 0.002], [0.002, 0.02]]), 1e-3, 0.1, (0.3, 0.3))

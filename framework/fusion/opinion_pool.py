@@ -47,7 +47,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from framework.fusion.base import FusionConfig, FusionStep, FusionStrategy
-from framework.fusion.blur import blur_covariance_parts, blur_log_odds_near
+from framework.fusion.blur import blur_covariance_parts, blur_log_odds_near, warm_up_blur
 from framework.fusion.global_grid import update_with_view
 from framework.fusion.pool import independent_pool, linear_pool, log_odds_from_probabilities
 from framework.geometry import Pose2D, wrap_angle
@@ -142,6 +142,11 @@ class OpinionPoolFusion(FusionStrategy):
         self._moving: bool | None = None
         self._prev_close_cov: np.ndarray | None = None
         self.sensing_positions = 0
+
+    def warm_up(self) -> None:
+        """The blur's kernels, when this run blurs (``registration`` not ``none``)."""
+        if self.config.registration != "none":
+            warm_up_blur()
 
     # -- inputs -----------------------------------------------------------------------------
 

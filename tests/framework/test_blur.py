@@ -204,3 +204,112 @@ def test_blur_near_no_evidence_is_the_prior_and_the_mask_is_checked():
     assert np.all(out == 0.0)
     with pytest.raises(ValueError, match="shape"):
         blur_log_odds_near(lo, np.zeros((3, 3), bool), 0.0, np.eye(2) * 0.01, 0.0, RES)
+
+
+# -- the numba loops against the numpy formulation they replaced ----------------------------
+
+
+def _reference_convolve(x, taps, fill):
+    """The position pass in numpy (one shifted slice per tap), the blur's first form."""
+    h, w = x.shape
+    acc = np.zeros_like(x)
+    off = np.zeros_like(x)
+    rows, cols = np.arange(h), np.arange(w)
+    for dy, dx, weight in taps:
+        if abs(dy) >= h or abs(dx) >= w:
+            off += weight
+            continue
+        out_r = slice(max(dy, 0), h + min(dy, 0))
+        out_c = slice(max(dx, 0), w + min(dx, 0))
+        in_r = slice(max(-dy, 0), h + min(-dy, 0))
+        in_c = slice(max(-dx, 0), w + min(-dx, 0))
+        acc[out_r, out_c] += weight * x[in_r, in_c]
+        off_r = (rows - dy < 0) | (rows - dy >= h)
+        off_c = (cols - dx < 0) | (cols - dx >= w)
+        off += weight * (off_r[:, None] | off_c[None, :])
+    return acc + off * fill
+
+
+def _reference_sample_bilinear(x, u, v, fill):
+    h, w = x.shape
+    pad = np.pad(x, 1, constant_values=fill)
+    u0, v0 = np.floor(u), np.floor(v)
+    fu, fv = u - u0, v - v0
+    c0 = np.clip(u0.astype(np.int64), -1, w) + 1
+    r0 = np.clip(v0.astype(np.int64), -1, h) + 1
+    c1 = np.clip(u0.astype(np.int64) + 1, -1, w) + 1
+    r1 = np.clip(v0.astype(np.int64) + 1, -1, h) + 1
+    return (1 - fv) * ((1 - fu) * pad[r0, c0] + fu * pad[r0, c1]) + fv * (
+        (1 - fu) * pad[r1, c0] + fu * pad[r1, c1]
+    )
+
+
+def _reference_rotation_blur(x, var_rad2, center, fill):
+    h, w = x.shape
+    cx, cy = center
+    r_max = max(math.hypot(a - cx, b - cy) for a in (0, w) for b in (0, h))
+    step = max(0.5, r_max * math.sqrt(2.0 * math.pi / 4_000_000))
+    n_r = int(math.ceil(r_max / step)) + 2
+    n_th = 2 * max(16, int(math.ceil(math.pi * r_max / step)))
+    d_th = 2.0 * math.pi / n_th
+    radii = np.arange(n_r)[:, None] * step
+    th = np.arange(n_th)[None, :] * d_th
+    polar = _reference_sample_bilinear(
+        x, cx + radii * np.cos(th) - 0.5, cy + radii * np.sin(th) - 0.5, fill
+    )
+    freq = np.arange(n_th // 2 + 1)
+    spectrum = np.fft.rfft(polar, axis=1) * np.exp(-0.5 * var_rad2 * freq * freq)
+    polar = np.fft.irfft(spectrum, n=n_th, axis=1)
+    gx, gy = np.meshgrid(np.arange(w) + 0.5 - cx, np.arange(h) + 0.5 - cy)
+    u = np.mod(np.arctan2(gy, gx), 2.0 * math.pi) / d_th
+    v = np.hypot(gx, gy) / step
+    wrapped = np.concatenate([polar, polar[:, :1]], axis=1)
+    return _reference_sample_bilinear(wrapped, u, v, fill)
+
+
+def _reference_blur_log_odds(lo, l0, cov_xy_m2, hv, res, center_m, origin_m=(0.0, 0.0)):
+    """:func:`blur_log_odds` as first written, in numpy only: ``P`` and ``Q`` blurred apart."""
+    lo = np.asarray(lo, dtype=np.float64)
+    passes = position_passes(np.asarray(cov_xy_m2) / (res * res))
+    center = ((center_m[0] - origin_m[0]) / res, (center_m[1] - origin_m[1]) / res)
+    p0, q0 = 1.0 / (1.0 + math.exp(-l0)), 1.0 / (1.0 + math.exp(l0))
+
+    def blur(x, fill):
+        if hv > 0:
+            x = _reference_rotation_blur(x, hv, center, fill)
+        for taps in passes:
+            x = _reference_convolve(x, taps, fill)
+        return x
+
+    expit = lambda x: np.exp(-np.logaddexp(0.0, -x))  # noqa: E731
+    p = np.maximum(blur(expit(lo), p0), 0.0)
+    q = np.maximum(blur(expit(-lo), q0), 0.0)
+    with np.errstate(divide="ignore"):
+        out = np.log(p) - np.log(q)
+    return np.clip(out, min(lo.min(), l0), max(lo.max(), l0))
+
+
+@pytest.mark.parametrize(
+    ("shape", "cov_m2", "heading_var", "centre_m"),
+    [
+        ((61, 51), [[3.5e-5, 1e-6], [1e-6, 1e-5]], 1.5e-5, (1.8, 1.77)),  # the room's first
+        ((64, 71), [[7.6e-5, 2e-5], [2e-5, 5.0e-3]], 1.7e-3, (4.3, 2.2)),  # and last
+        ((40, 90), [[0.01, -0.004], [-0.004, 0.006]], math.radians(3.0) ** 2, (-0.3, 5.0)),
+        ((33, 33), [[0.0, 0.0], [0.0, 0.0]], math.radians(10.0) ** 2, (0.8, 0.8)),
+        ((25, 30), [[0.02, 0.0], [0.0, 0.001]], 0.0, (0.5, 0.5)),
+    ],
+)
+def test_the_numba_blur_equals_the_numpy_reference(shape, cov_m2, heading_var, centre_m):
+    rng = np.random.default_rng(11)
+    prior = math.log(0.4 / 0.6)
+    lo = np.full(shape, prior)
+    h, w = shape
+    patch = (slice(h // 4, 3 * h // 4), slice(w // 5, 4 * w // 5))
+    lo[patch] += rng.normal(0.0, 3.0, lo[patch].shape)
+    lo[h // 2, w // 2] = 60.0  # near certainty: P and Q keep their precision
+    args = (prior, np.array(cov_m2), heading_var, 0.1, centre_m)
+    fast = blur_log_odds(lo, *args, origin_m=(0.2, -0.1))
+    slow = _reference_blur_log_odds(lo, *args, origin_m=(0.2, -0.1))
+    diff = float(np.abs(fast - slow).max())
+    print(f"{shape} heading var {heading_var:.1e}: max |dL| numba vs numpy {diff:.1e}")
+    assert diff < 1e-9
