@@ -76,11 +76,21 @@ class RangeSensorModel(ABC):
     def bins_for(self, range_m: float) -> tuple[float, np.ndarray]:
         """Window for one reading: (start of bin 0, metres from the sensor; masses summing to 1)."""
 
+    def fixed_shift(self) -> tuple[float, float, np.ndarray] | None:
+        """``(add_m, sub_m, masses)`` when every reading's window has the same masses and
+        starts at ``(r + add_m) - sub_m`` metres (evaluated in that order), else None."""
+        return None
+
     def fixed_window(self, ranges_m: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
         """``(starts, masses)`` when every reading's window has the same masses (only its
-        start moves with the reading), else None. Lets :meth:`windows` build a batch with
-        array operations instead of a call of :meth:`bins_for` per reading."""
-        return None
+        start moves with the reading, :meth:`fixed_shift`), else None. Lets :meth:`windows`
+        build a batch with array operations instead of a call of :meth:`bins_for` per
+        reading."""
+        fixed = self.fixed_shift()
+        if fixed is None:
+            return None
+        add_m, sub_m, masses = fixed
+        return ranges_m + add_m - sub_m, masses
 
     def windows(self, ranges_m: np.ndarray) -> BeamWindows:
         """Windows for a batch of readings (metres), zero-padded to the widest window.
@@ -156,8 +166,9 @@ class HistogramRangeModel(RangeSensorModel):
         start = range_m + self.bias_m - (self.center_bin + 0.5) * self.bin_width_m
         return start, self.masses
 
-    def fixed_window(self, ranges_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        return ranges_m + self.bias_m - (self.center_bin + 0.5) * self.bin_width_m, self.masses
+    def fixed_shift(self) -> tuple[float, float, np.ndarray]:
+        """The start ``r + bias_m - (center_bin + 0.5) q`` of :meth:`bins_for`."""
+        return self.bias_m, (self.center_bin + 0.5) * self.bin_width_m, self.masses
 
 
 class GaussianRangeModel(RangeSensorModel):
@@ -193,13 +204,13 @@ class GaussianRangeModel(RangeSensorModel):
         m = gaussian_bins(edges, range_m, sigma)
         return start, m / m.sum()
 
-    def fixed_window(self, ranges_m: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
-        """A constant sigma gives every reading the same masses (computed once, at 0 m:
-        equal to each reading's own to rounding, ~1e-16)."""
+    def fixed_shift(self) -> tuple[float, float, np.ndarray] | None:
+        """A constant sigma gives every reading the same masses (computed at 0 m: equal to
+        each reading's own to rounding, ~1e-16), starting at ``r + start(0)``."""
         if self.sigma_per_m != 0.0 or self.sigma_per_m2 != 0.0:
             return None
         start0, masses = self.bins_for(0.0)
-        return ranges_m + start0, masses
+        return start0, 0.0, masses
 
 
 class SegmentedRangeModel(RangeSensorModel):
@@ -217,6 +228,8 @@ class SegmentedRangeModel(RangeSensorModel):
         self.upper_m = list(upper_m)
         self.models = list(models)
         self.bin_width_m = models[0].bin_width_m
+        self._upper = np.asarray(self.upper_m, dtype=np.float64)
+        self._fixed: _FixedSegments | None | bool = False  # False: not built yet
 
     def segment_for(self, range_m: float) -> int:
         for i, bound in enumerate(self.upper_m):
@@ -228,10 +241,39 @@ class SegmentedRangeModel(RangeSensorModel):
         return self.models[self.segment_for(range_m)].bins_for(range_m)
 
     def windows(self, ranges_m: np.ndarray) -> BeamWindows:
+        """Windows of a batch of readings (metres), each from its segment's model, zero-padded
+        to the widest window of the segments present.
+
+        When every segment's model has a fixed window (:meth:`RangeSensorModel.fixed_shift`:
+        the IR array's four histograms) the batch is built at once from a table of the
+        segments' shifts and masses (:class:`_FixedSegments`, made on first use: the models
+        do not change after construction), the rare windows behind the sensor clipped as by
+        :meth:`RangeSensorModel.windows`; otherwise each segment's readings go through its
+        own model's :meth:`windows`. Both evaluate each reading's start as its model does.
+        """
+        r = np.asarray(ranges_m, dtype=np.float64).reshape(-1)
+        seg = np.minimum(np.searchsorted(self._upper, r, side="left"), len(self.models) - 1)
+        if self._fixed is False:
+            self._fixed = _FixedSegments.of(self.models)
+        fixed = self._fixed
+        if fixed is None or len(r) == 0:
+            return self._windows_by_segment(r, seg)
+        assert isinstance(fixed, _FixedSegments)
+        starts = r + fixed.add_m[seg] - fixed.sub_m[seg]
+        n_bins = fixed.n_bins[seg]
+        masses = fixed.masses[seg, : int(n_bins.max())]
+        if starts.min() < 0.0:  # rare: a reading nearer than half a window
+            for i in np.flatnonzero(starts < 0.0):
+                row = fixed.masses[seg[i], : fixed.n_bins[seg[i]]]
+                start, kept = _clip_at_sensor(float(starts[i]), row, self.bin_width_m)
+                starts[i], masses[i] = start, 0.0
+                masses[i, : len(kept)] = kept
+                n_bins[i] = len(kept)
+        return BeamWindows(starts, masses, n_bins, self.bin_width_m)
+
+    def _windows_by_segment(self, r: np.ndarray, seg: np.ndarray) -> BeamWindows:
         """Each segment's readings through its own model's :meth:`windows` (in bulk where
         that model can), merged back in reading order."""
-        r = np.asarray(ranges_m, dtype=np.float64).reshape(-1)
-        seg = np.minimum(np.searchsorted(self.upper_m, r, side="left"), len(self.models) - 1)
         parts = {int(k): self.models[int(k)].windows(r[seg == k]) for k in np.unique(seg)}
         width = max((w.masses.shape[1] for w in parts.values()), default=1)
         masses = np.zeros((len(r), width), dtype=np.float64)
@@ -242,3 +284,33 @@ class SegmentedRangeModel(RangeSensorModel):
             starts[sel], n_bins[sel] = w.window_start_m, w.n_bins
             masses[sel, : w.masses.shape[1]] = w.masses
         return BeamWindows(starts, masses, n_bins, self.bin_width_m)
+
+
+@dataclass(frozen=True, slots=True)
+class _FixedSegments:
+    """The fixed windows of a :class:`SegmentedRangeModel`'s segments: per segment ``k`` a
+    reading ``r`` starts at ``(r + add_m[k]) - sub_m[k]`` metres (its model's
+    :meth:`~RangeSensorModel.fixed_shift`) with the ``n_bins[k]`` masses ``masses[k]``
+    (zero-padded to the widest)."""
+
+    add_m: np.ndarray
+    sub_m: np.ndarray
+    masses: np.ndarray
+    n_bins: np.ndarray
+
+    @staticmethod
+    def of(models: list[RangeSensorModel]) -> _FixedSegments | None:
+        """The table of ``models``; None when one of them has no fixed window."""
+        shifts = [m.fixed_shift() for m in models]
+        if any(f is None for f in shifts):
+            return None
+        rows = [np.asarray(f[2], dtype=np.float64) for f in shifts]  # type: ignore[index]
+        masses = np.zeros((len(rows), max(len(m) for m in rows)), dtype=np.float64)
+        for k, m in enumerate(rows):
+            masses[k, : len(m)] = m
+        return _FixedSegments(
+            np.array([f[0] for f in shifts], dtype=np.float64),  # type: ignore[index]
+            np.array([f[1] for f in shifts], dtype=np.float64),  # type: ignore[index]
+            masses,
+            np.array([len(m) for m in rows], dtype=np.int32),
+        )

@@ -129,3 +129,27 @@ def test_bulk_windows_equal_the_per_reading_windows():
         a, b = (np.pad(m, ((0, 0), (0, width - m.shape[1]))) for m in (bulk.masses, slow.masses))
         np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
     assert (models[0].windows(ranges).window_start_m >= 0).all()  # clipped at the sensor
+
+
+def test_segmented_table_path_equals_the_per_segment_path_exactly():
+    from framework.sensor_models import GaussianRangeModel, HistogramRangeModel, SegmentedRangeModel
+    from plugins.ir_pentax.models import pentax_segmented_model
+
+    rng = np.random.default_rng(7)
+    ranges = np.concatenate([rng.uniform(0.0, 6.0, 300), [0.0, 0.02, 0.1, 1.5, 3.0, 4.0, 9.0]])
+    models = [
+        pentax_segmented_model(0.1),
+        pentax_segmented_model(0.05, include_bias=True),
+        SegmentedRangeModel(
+            [1.0, 2.0],
+            [GaussianRangeModel(0.05, 0.1), HistogramRangeModel([0.25, 0.5, 0.25], 0.1, 0, 0.02)],
+        ),
+    ]
+    for model in models:
+        r = ranges.copy()
+        seg = np.minimum(np.searchsorted(model.upper_m, r), len(model.models) - 1)
+        fast, slow = model.windows(r), model._windows_by_segment(r, seg)
+        for field in ("window_start_m", "masses", "n_bins"):
+            np.testing.assert_array_equal(getattr(fast, field), getattr(slow, field))
+        near = r[(r > 0.5) & (r <= model.upper_m[0])]  # segment 0 only
+        assert model.windows(near).masses.shape[1] == len(model.models[0].bins_for(0.7)[1])
