@@ -82,20 +82,31 @@ def gaussian_kernel_1d(variance: float) -> np.ndarray:
     k = np.arange(-radius, radius + 1, dtype=np.float64)
     k2 = k * k
 
-    def kernel(s: float) -> np.ndarray:
-        g = np.exp(-0.5 * k2 / (s * s))
-        return g / g.sum()
+    s = _tuned_width(k2, v, 1e-2, 2.0 * sd + 1.0)  # variance(lo) ~ 0 < v < variance(hi)
+    g = np.exp(-0.5 * k2 / (s * s))
+    return g / g.sum()
 
-    lo, hi = 1e-2, 2.0 * sd + 1.0  # variance(lo) ~ 0 < v < variance(hi), see the tests
+
+@njit(cache=True, nogil=True)
+def _tuned_width(k2: np.ndarray, v: float, lo: float, hi: float) -> float:
+    """The width ``s`` (taps) at which the kernel ``exp(-k^2 / 2 s^2)``, normalised, on the
+    squared taps ``k2`` has the variance ``v`` (squared taps): bisection between ``lo`` and
+    ``hi`` until they are adjacent floats (at most 100 halvings)."""
     for _ in range(100):
         mid = 0.5 * (lo + hi)
-        if not lo < mid < hi:  # converged to adjacent floats: the rest would change nothing
+        if not lo < mid < hi:  # converged: the rest would change nothing
             break
-        if float(kernel(mid) @ k2) < v:
+        total = 0.0
+        moment = 0.0
+        for k in range(len(k2)):
+            g = math.exp(-0.5 * k2[k] / (mid * mid))
+            total += g
+            moment += g * k2[k]
+        if moment / total < v:
             lo = mid
         else:
             hi = mid
-    return kernel(0.5 * (lo + hi))
+    return 0.5 * (lo + hi)
 
 
 Tap = tuple[int, int, float]  # (row shift, column shift, weight)
@@ -227,6 +238,58 @@ def _sample_bilinear(padded: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.nda
     return out.reshape((n_ch,) + u.shape)
 
 
+def _smooth_length(n: int) -> int:
+    """The least ``m >= n`` with no prime factor above 5 (a fast FFT length)."""
+    m = n
+    while True:
+        k = m
+        for f in (2, 3, 5):
+            while k % f == 0:
+                k //= f
+        if k == 1:
+            return m
+        m += 1
+
+
+def _angular_blur(polar: np.ndarray, var_rad2: float, d_th: float) -> np.ndarray:
+    """The polar grids ``polar`` (``(n, n_r, n_th)``: channels, radii, angle steps of
+    ``d_th`` rad, periodic) convolved along the angle, circularly, with the wrapped normal of
+    variance ``var_rad2`` (rad^2), defined as the product of each row's DFT with
+    ``exp(-var_rad2 f^2 / 2)`` (``f`` = 0 .. n_th/2); in place.
+
+    Rows of equal values are fixed points: only the radii from the first to the last with a
+    varying row (in any channel) are convolved (the centre and the radii beyond the evidence
+    hold one value). When the kernel is at least 3 angle steps wide (its multiplier is then
+    below 1e-19 at the Nyquist frequency, so its circular kernel ``k`` is smooth and falls
+    below 1e-20 of its peak beyond 10 standard deviations) and ``n_th`` has a prime factor
+    above 5 (which numpy's pocketfft takes by Bluestein's algorithm, at 3-6 times the cost),
+    the same circular convolution is done as a linear one of each row wrapped by ``K`` = 10
+    standard deviations (+ 1) at both ends with ``k`` cut at ``|m| <= K``, through FFTs of a
+    fast length ``>= n_th + 2K``: equal to float rounding."""
+    n_th = polar.shape[-1]
+    varying = np.flatnonzero((polar != polar[..., :1]).any(axis=(0, 2)))
+    if len(varying) == 0:
+        return polar
+    lo, hi = int(varying[0]), int(varying[-1]) + 1
+    x = polar[:, lo:hi]
+    freq = np.arange(n_th // 2 + 1)
+    gain = np.exp(-0.5 * var_rad2 * freq * freq)
+    sigma_steps = math.sqrt(var_rad2) / d_th
+    reach = int(math.ceil(10.0 * sigma_steps)) + 1
+    if sigma_steps < 3.0 or 2 * reach >= n_th or _smooth_length(n_th) == n_th:
+        x[...] = np.fft.irfft(np.fft.rfft(x, axis=-1) * gain, n=n_th, axis=-1)
+        return polar
+    m = _smooth_length(n_th + 2 * reach)
+    kernel = np.fft.irfft(gain, n=n_th)  # k[j], j = 0 .. n_th - 1 (k[-j] = k[n_th - j])
+    cut = np.zeros(m)
+    cut[: reach + 1] = kernel[: reach + 1]
+    cut[m - reach :] = kernel[n_th - reach :]
+    wrapped = np.concatenate([x[..., n_th - reach :], x, x[..., :reach]], axis=-1)
+    full = np.fft.irfft(np.fft.rfft(wrapped, n=m, axis=-1) * np.fft.rfft(cut), n=m, axis=-1)
+    x[...] = full[..., reach : reach + n_th]
+    return polar
+
+
 def _rotation_blur(
     x: np.ndarray, var_rad2: float, center: tuple[float, float], fills: np.ndarray
 ) -> np.ndarray:
@@ -247,9 +310,7 @@ def _rotation_blur(
     u = cx + radii * np.cos(th) - 0.5
     v = cy + radii * np.sin(th) - 0.5
     polar = _sample_bilinear(_padded(x, fills), u, v)  # (n, n_r, n_th)
-    freq = np.arange(n_th // 2 + 1)
-    spectrum = np.fft.rfft(polar, axis=-1) * np.exp(-0.5 * var_rad2 * freq * freq)
-    polar = np.fft.irfft(spectrum, n=n_th, axis=-1)
+    polar = _angular_blur(polar, var_rad2, d_th)
     gx, gy = np.meshgrid(np.arange(w) + 0.5 - cx, np.arange(h) + 0.5 - cy)
     u = np.mod(np.arctan2(gy, gx), 2.0 * math.pi) / d_th
     v = np.hypot(gx, gy) / step

@@ -313,3 +313,23 @@ def test_the_numba_blur_equals_the_numpy_reference(shape, cov_m2, heading_var, c
     diff = float(np.abs(fast - slow).max())
     print(f"{shape} heading var {heading_var:.1e}: max |dL| numba vs numpy {diff:.1e}")
     assert diff < 1e-9
+
+
+@pytest.mark.parametrize("n_th", [926, 768])  # 2 x 463 (Bluestein in pocketfft), 2^8 x 3
+@pytest.mark.parametrize("sigma_steps", [0.4, 2.9, 3.0, 4.6, 40.0])
+def test_angular_blur_equals_the_plain_dft_product(n_th, sigma_steps):
+    from framework.fusion.blur import _angular_blur
+
+    rng = np.random.default_rng(3)
+    d_th = 2.0 * math.pi / n_th
+    var = (sigma_steps * d_th) ** 2
+    polar = np.full((2, 40, n_th), 0.4)
+    polar[1] = 0.6
+    polar[:, 5:30] = rng.random((2, 25, n_th))  # rows 0-4 and 30-39: one value each
+    polar[0, 12] = 0.25
+    freq = np.arange(n_th // 2 + 1)
+    plain = np.fft.irfft(np.fft.rfft(polar, axis=-1) * np.exp(-0.5 * var * freq**2), n=n_th)
+    got = _angular_blur(polar.copy(), var, d_th)
+    print(f"n_th {n_th}, sigma {sigma_steps} steps: max diff {np.abs(got - plain).max():.1e}")
+    assert np.abs(got - plain).max() < 1e-14
+    assert np.all(got[:, :5] == polar[:, :5]) and np.all(got[:, 30:] == polar[:, 30:])
