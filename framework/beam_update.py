@@ -356,11 +356,15 @@ def _apply_two_cores(args: tuple, beams: BeamBatch, g: GridGeometry, plan: Threa
     n = len(beams)
     far = _pool().submit(_compose_part, _beam_slice(args, plan.split, n), cm, cobs, g)
     try:
-        fs, ks = _scratch(beams.masses.shape[1], beams.bin_width_m / g.resolution_m, g.width,
-                          g.height)  # fmt: skip
-        total = int(_k.apply_beams_kernel(*_beam_slice(args, 0, plan.split), fs, ks))
-    finally:
-        total_far = far.result()
+        try:
+            fs, ks = _scratch(beams.masses.shape[1], beams.bin_width_m / g.resolution_m,
+                              g.width, g.height)  # fmt: skip
+            total = int(_k.apply_beams_kernel(*_beam_slice(args, 0, plan.split), fs, ks))
+        finally:
+            total_far = far.result()
+    except BaseException:
+        _PRIVATE.shape = None  # maps left half composed: the next call builds them anew
+        raise
     r0, r1, c0, c1 = plan.box
     _k.merge_composed(lo, obs, cm, r0, r1, c0, c1)
     return total + total_far

@@ -237,3 +237,25 @@ def test_a_fusion_config_refuses_two_cores_with_the_thesis_rule():
     assert FusionConfig(rule="thesis", threads="auto").threads == "auto"
     with pytest.raises(ValidationError, match="threads: 2 needs rule: bayes"):
         FusionConfig(rule="thesis", threads=2)
+
+
+def test_an_interrupted_two_core_batch_leaves_no_half_composed_maps(monkeypatch):
+    # the main thread's part fails (as a KeyboardInterrupt would) after the second core has
+    # composed its part: the next batch must not merge those maps
+    import threading
+
+    geometry = GridGeometry(0.1, 60, 45)
+    batch = scans(geometry, 2, seed=9)
+    scratch = bu._scratch
+
+    def failing(*a):
+        if threading.current_thread() is threading.main_thread():
+            raise KeyboardInterrupt
+        return scratch(*a)
+
+    monkeypatch.setattr(bu, "_scratch", failing)
+    with pytest.raises(KeyboardInterrupt):
+        apply_beams(OccupancyGrid(geometry), batch, threads=2)
+    monkeypatch.setattr(bu, "_scratch", scratch)
+    one, two, n1, n2 = run_both(batch, OccupancyGrid(geometry), "center_point")
+    assert_same_updates(one, two, n1, n2)
