@@ -13,7 +13,7 @@ from typing import Any, Literal
 
 import numpy as np
 import pytest
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import Field
 
 from framework.accounting import AccountingError
 from framework.assembly import assemble
@@ -29,7 +29,7 @@ from framework.recording import Recorder
 from framework.runner import Runner
 from framework.sensor_model_config import SensorModelConfig, build_sensor_model
 from framework.sensors import TOPIC_RANGE, TOPIC_RAW, LogicalSensor, SensorConfig
-from framework.vehicles import Vehicle, VehicleState
+from tests.line_vehicle import LineVehicle
 
 FAULTS = Literal[
     "none", "raise", "silent", "backwards", "duplicate", "future", "zero", "wrong_type",
@@ -101,26 +101,6 @@ class FaultySensor(LogicalSensor):
         return [*out, (TOPIC_RANGE, view)]
 
 
-class MoverConfig(BaseModel):
-    model_config = ConfigDict(extra="forbid")
-    kind: Literal["test_mover"] = Field(description="Drives along +x.")
-    speed_m_s: float = Field(0.5, description="m/s")
-
-
-class MoverVehicle(Vehicle):
-    kind = "test_mover"
-    Config = MoverConfig
-
-    def advance_to(self, stamp_ns: int) -> None:
-        return None
-
-    def true_pose(self, stamp_ns: int) -> Pose2D:
-        return Pose2D(-0.5 + self.config.speed_m_s * stamp_ns * 1e-9, 0.0, 0.0)
-
-    def state(self, stamp_ns: int) -> VehicleState:
-        return VehicleState(stamp_ns, self.true_pose(stamp_ns), speed_m_s=self.config.speed_m_s)
-
-
 class FaultPlugin:
     @hookimpl
     def gridfuse_register_sensors(self, registry: Any) -> None:
@@ -128,13 +108,13 @@ class FaultPlugin:
 
     @hookimpl
     def gridfuse_register_vehicles(self, registry: Any) -> None:
-        registry.add(MoverVehicle)
+        registry.add(LineVehicle)
 
 
 PIPELINE = """\
 name: faults
 grid: {{resolution_m: 0.1, width_cells: 41, height_cells: 41, origin_m: [-2.05, -2.05]}}
-vehicle: {{kind: test_mover, speed_m_s: 0.5}}
+vehicle: {{kind: test_line, speed_m_s: 0.5}}
 sensors:
   - {{name: pose, kind: true_pose, period_s: 0.05}}
   - {{name: good, kind: test_faulty, period_s: 0.1, phase_s: 0.05, model: {model}}}

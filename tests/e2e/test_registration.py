@@ -5,10 +5,9 @@ from __future__ import annotations
 
 import textwrap
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import pytest
-from pydantic import BaseModel, ConfigDict, Field
 
 from framework.assembly import assemble
 from framework.clock import WallClock
@@ -18,25 +17,8 @@ from framework.hookspecs import hookimpl
 from framework.plugin_manager import load_plugins
 from framework.recording import Recorder
 from framework.runner import Runner
-from framework.vehicles import Vehicle
 from tests.conftest import PIPELINES
-
-
-class LineVehicleConfig(BaseModel):
-    model_config = ConfigDict(extra="forbid")
-    kind: Literal["test_line"] = Field(description="Drives along +x at constant speed.")
-    speed_m_s: float = Field(0.5, description="m/s")
-
-
-class LineVehicle(Vehicle):
-    kind = "test_line"
-    Config = LineVehicleConfig
-
-    def advance_to(self, stamp_ns: int) -> None:
-        return None
-
-    def true_pose(self, stamp_ns: int) -> Pose2D:
-        return Pose2D(-0.5 + self.config.speed_m_s * stamp_ns * 1e-9, 0.0, 0.0)
+from tests.line_vehicle import LineVehicle
 
 
 class LinePlugin:
