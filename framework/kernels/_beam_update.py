@@ -261,6 +261,8 @@ def _bayes_center_memo(lo, obs, width, win, k, masses, b, n, pmin, pmax, lmin, l
 _LN2 = math.log(2.0)
 _SQRT2_BITS = 0x3FF6A09E667F3BCD
 """The float64 bit pattern of sqrt(2): mantissas above it are halved (exponent + 1)."""
+_SMALLEST_ODDS = 1e-300
+"""Odds from here up are normal floats: :func:`_logs` reads their logarithm from the bits."""
 
 
 @njit(cache=True, nogil=True, inline="always", fastmath=True)
@@ -282,10 +284,11 @@ def _exp_bounded(x):
 
 @njit(cache=True, nogil=True, _nrt=False, fastmath=True, error_model="numpy")
 def _scaled_sigmoids(x, m, k):
-    """``x[c] = m[c] * sigmoid(x[c])`` for ``c < k``: the posterior ``P_c m_c`` from the
-    prior's log-odds (clipped to +-40, where the sigmoid is 0 or 1 to 4e-18)."""
+    """``x[c] = m[c] * sigmoid(x[c])`` for ``c < k`` and ``|x[c]| <= 40`` (the caller takes
+    libm's ``exp`` for a window with a log-odds beyond): the posterior ``P_c m_c`` from the
+    prior's log-odds, to a relative 2e-7."""
     for c in range(k):
-        x[c] = m[c] / (1.0 + _exp_bounded(min(max(-x[c], -40.0), 40.0)))
+        x[c] = m[c] / (1.0 + _exp_bounded(-x[c]))
 
 
 @njit(cache=True, nogil=True, _nrt=False, fastmath=True, error_model="numpy")
@@ -320,25 +323,38 @@ def _thesis_rule(lo, obs, width, win, k, pmin, pmax, lmin, lmax, post, scratch):
     Q_c - C_c)``: one division per cell, no normalisation pass; the odds are clipped to
     those of ``[pmin, pmax]`` (a zero denominator, all the mass in the last cell, gives
     ``inf``: ``pmax``). The sigmoids and logarithms are computed in vectorised passes over
-    the window (:func:`_scaled_sigmoids`, :func:`_logs`); the sums stay in order, outside
-    ``fastmath``. Out of line, as :func:`_bayes_increments`. ``post`` and ``scratch``: ``k``
-    float64 each."""
+    the window (:func:`_scaled_sigmoids`, :func:`_logs`); a window with a prior beyond +-40
+    log-odds, or a clamp whose odds can go subnormal (below 1e-300), takes libm's ``exp`` or
+    ``log`` instead (the posterior is normalised, so the sigmoid of a tiny prior matters
+    relative to its neighbours'). The sums stay in order, outside ``fastmath``. Out of line,
+    as :func:`_bayes_increments`. ``post`` and ``scratch``: ``k`` float64 each."""
     out_f, out_m, _ = win
+    beyond = False  # a prior past +-40 log-odds: its sigmoid needs libm's exp
     for c in range(k):
-        post[c] = lo[out_f[c]]
-    _scaled_sigmoids(post, out_m, k)
+        v = lo[out_f[c]]
+        post[c] = v
+        beyond |= abs(v) > 40.0
+    if beyond:
+        for c in range(k):
+            post[c] = out_m[c] / (1.0 + math.exp(-post[c]))
+    else:
+        _scaled_sigmoids(post, out_m, k)
     s = 0.0
     for c in range(k):
         s += post[c]
     two_s = 2.0 * max(s, THESIS_MIN_EVIDENCE)
-    odds_min = max(pmin / (1.0 - pmin), 1e-300)
+    odds_min = pmin / (1.0 - pmin)
     odds_max = pmax / (1.0 - pmax)
     cum = 0.0
     for c in range(k):
         q = post[c]
         cum += q
         post[c] = clamp((q + cum) / (two_s - q - cum), odds_min, odds_max)
-    _logs(post, scratch, k)
+    if odds_min >= _SMALLEST_ODDS:
+        _logs(post, scratch, k)
+    else:  # the clamp lets odds go subnormal, where the exponent bits do not give the log
+        for c in range(k):
+            post[c] = math.log(post[c])
     for c in range(k):
         f = out_f[c]
         lo[f] = clamp(post[c], lmin, lmax)

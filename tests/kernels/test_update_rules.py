@@ -117,6 +117,35 @@ def test_thesis_rule_matches_the_reference(rasterizer):
     assert_same(*both(batch, rasterizer, "thesis", 0.0, grid=grid, repeats=3))
 
 
+@pytest.mark.parametrize("rasterizer", RASTERIZERS)
+def test_thesis_rule_with_priors_far_below_40_log_odds_matches_the_reference(rasterizer):
+    # Appendix C's free cells at P = 0 are written to the clamp; with a small clamp their
+    # log-odds lie far below -40 (to -46 here), and a later window over them must weigh
+    # those priors against each other exactly (the posterior is normalised)
+    grid = OccupancyGrid(GEOMETRY, clamp_min=1e-20, clamp_max=0.999)
+    lmin = float(grid.clamp_log_odds[0])
+    assert lmin < -45
+    rng = np.random.default_rng(13)
+    grid.log_odds[...] = rng.uniform(lmin, 0.5 * lmin, GEOMETRY.shape).astype(np.float32)
+    batch = random_batch(17, 30)
+    mine, n_mine, theirs, n_ref = both(batch, rasterizer, "thesis", 0.0, grid=grid, repeats=2)
+    assert (theirs.log_odds[theirs.observed] < -40).any()
+    assert_same(mine, n_mine, theirs, n_ref)
+
+
+def test_thesis_rule_honours_a_clamp_whose_odds_are_subnormal():
+    # bins without mass give odds 0, clipped to those of clamp_min = 1e-310 (subnormal): the
+    # cells get logit(1e-310) = -713.8, not the log of the smallest normal odds
+    g = GridGeometry(0.1, 40, 10)
+    beam = BeamBatch([[0.05, 0.55]], [0.0], [1.0], [[0.0, 0.0, 1.0]], [3], 0.1)
+    mine, n_mine, theirs, n_ref = both(
+        beam, "center_point", "thesis", 0.3, grid=OccupancyGrid(g, clamp_min=1e-310)
+    )
+    assert_same(mine, n_mine, theirs, n_ref)
+    # bin centres at 1.05, 1.15, 1.25 m from x = 0.05: cells 11, 12, 13
+    assert mine.log_odds[5, 11] == pytest.approx(math.log(1e-310), abs=1e-3)
+
+
 def test_models_alternating_within_a_scan_match_the_reference():
     # the bayes/center_point path memoises increments per pdf; alternate two pdfs so the
     # memo must be rebuilt, and share cells between beams
@@ -250,12 +279,12 @@ def test_the_thesis_rules_vectorised_sigmoid_and_log_are_accurate():
     from framework.kernels._beam_update import _logs, _scaled_sigmoids
 
     rng = np.random.default_rng(7)
-    x = np.concatenate([rng.uniform(-69.0, 69.0, 4000), [-40.0, 0.0, 40.0, -1e-9]])
+    x = np.concatenate([rng.uniform(-40.0, 40.0, 4000), [-40.0, 0.0, 40.0, -1e-9]])
     m = rng.uniform(0.0, 1.0, x.shape[0])
     got = x.copy()
     _scaled_sigmoids(got, m, x.shape[0])
     exact = m / (1.0 + np.exp(-x))
-    np.testing.assert_allclose(got, exact, rtol=2e-7, atol=5e-18)
+    np.testing.assert_allclose(got, exact, rtol=2e-7, atol=0)  # relative: it is normalised
     y = np.exp(rng.uniform(-690.0, 690.0, 4000))
     y[:4] = [1.0, 2.0, np.sqrt(2.0), 1e-300]
     got = y.copy()
