@@ -324,7 +324,7 @@ def _composed_maps(shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
     inf)``) and a scratch ``observed`` the kernel's signature needs (composing marks
     nothing), kept per calling thread and grid shape: the merge resets what it applied, so
     they are built once."""
-    if getattr(_PRIVATE, "shape", None) != shape:
+    if getattr(_PRIVATE, "shape", None) != shape or getattr(_PRIVATE, "dirty", False):
         cm = np.empty(shape + (3,), np.float32)
         cm[..., 0] = 0.0
         cm[..., 1] = -np.inf
@@ -332,6 +332,7 @@ def _composed_maps(shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
         _PRIVATE.cm = cm
         _PRIVATE.cobs = np.zeros(shape, np.bool_)
         _PRIVATE.shape = shape
+        _PRIVATE.dirty = False
     return _PRIVATE.cm, _PRIVATE.cobs
 
 
@@ -354,19 +355,18 @@ def _apply_two_cores(args: tuple, beams: BeamBatch, g: GridGeometry, plan: Threa
     lo, obs = args[0], args[1]
     cm, cobs = _composed_maps(lo.shape)
     n = len(beams)
+    # dirty until merged: maps left composed by an interrupted call are built anew next time
+    _PRIVATE.dirty = True
     far = _pool().submit(_compose_part, _beam_slice(args, plan.split, n), cm, cobs, g)
     try:
-        try:
-            fs, ks = _scratch(beams.masses.shape[1], beams.bin_width_m / g.resolution_m,
-                              g.width, g.height)  # fmt: skip
-            total = int(_k.apply_beams_kernel(*_beam_slice(args, 0, plan.split), fs, ks))
-        finally:
-            total_far = far.result()
-    except BaseException:
-        _PRIVATE.shape = None  # maps left half composed: the next call builds them anew
-        raise
+        fs, ks = _scratch(beams.masses.shape[1], beams.bin_width_m / g.resolution_m, g.width,
+                          g.height)  # fmt: skip
+        total = int(_k.apply_beams_kernel(*_beam_slice(args, 0, plan.split), fs, ks))
+    finally:
+        total_far = far.result()
     r0, r1, c0, c1 = plan.box
     _k.merge_composed(lo, obs, cm, r0, r1, c0, c1)
+    _PRIVATE.dirty = False
     return total + total_far
 
 

@@ -129,9 +129,10 @@ class CameraModel:
         k = self.intrinsics
         k1, k2, p1, p2, k3 = (float(c) for c in k.dist_coeffs[:5])
         m = k.matrix
-        with np.errstate(divide="ignore", invalid="ignore"):
-            x = cam[:, 0] / cam[:, 2]
-            y = cam[:, 1] / cam[:, 2]
+        z = cam[:, 2]
+        inv_z = 1.0 / np.where(z == 0.0, 1.0, z)  # as OpenCV: a point in the camera plane, 1
+        x = cam[:, 0] * inv_z
+        y = cam[:, 1] * inv_z
         r2 = x * x + y * y
         radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
         xy2 = 2.0 * x * y

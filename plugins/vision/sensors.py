@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from framework.observations import Observation, PoseObservation, RangeObservation
 from framework.sensor_model_config import SensorModelConfig, build_sensor_model
@@ -126,6 +126,15 @@ class CompositeConfig(BaseModel):
     surface_range_m: float = Field(
         3.0, gt=0, description="Radius of the cylinder the snapshots are warped onto, m."
     )
+
+    @model_validator(mode="after")
+    def _at_most_max(self) -> CompositeConfig:
+        if self.min_snapshots > self.max_snapshots:
+            raise ValueError(
+                f"min_snapshots ({self.min_snapshots}) is more than max_snapshots "
+                f"({self.max_snapshots}): no group could be made into a composite"
+            )
+        return self
 
 
 class StructuredLightRangeConfig(SensorConfig):

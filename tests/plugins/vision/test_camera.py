@@ -26,3 +26,15 @@ def test_project_gives_opencvs_pixels(distortion) -> None:
     assert front.sum() > 1000
     # far off the axis the pixels run to 1e10: there the agreement is relative
     np.testing.assert_allclose(px[front], ref.reshape(-1, 2)[front], rtol=1e-12, atol=1e-9)
+
+
+def test_a_point_in_the_camera_plane_projects_as_opencv_does() -> None:
+    # camera z == 0 (behind the front mask): finite pixels, no warning (warnings are errors)
+    k = Intrinsics(640, 480, 525.0, 521.0, 319.2, 241.7, DISTORTIONS[1])
+    cam = CameraModel(k, CameraMount((0.0, 0.0, 0.0)))
+    pts = np.array([[0.0, 1.0, 0.2], [1.0, 0.2, 0.1], [-1.0, 0.5, 0.0]])
+    px, front = cam.project(pts)
+    local = pts @ cam.mount.rotation
+    ref, _ = cv2.projectPoints(local, np.zeros(3), np.zeros(3), k.matrix, k.dist_coeffs)
+    assert front.tolist() == [False, True, False]
+    np.testing.assert_allclose(px, ref.reshape(-1, 2), rtol=1e-12, atol=1e-9)

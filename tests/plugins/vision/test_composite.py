@@ -170,3 +170,13 @@ def test_snapshots_are_grouped_by_vantage_point(rig) -> None:
     assert groups.flush() is None
     with pytest.raises(ValueError):
         VantageGroups(radius_m=0.5, min_snapshots=3, max_snapshots=2)
+
+
+def test_a_composite_config_needs_min_at_most_max() -> None:
+    from pydantic import ValidationError
+
+    from plugins.vision.sensors import CompositeConfig
+
+    assert CompositeConfig(min_snapshots=3, max_snapshots=3).max_snapshots == 3
+    with pytest.raises(ValidationError, match="min_snapshots .5. is more than max_snapshots"):
+        CompositeConfig(min_snapshots=5, max_snapshots=3)
