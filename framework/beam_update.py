@@ -165,8 +165,9 @@ def apply_beams(
     ``L -> clamp(...)`` while this one updates the grid with the earlier part; the maps are
     then applied (:func:`framework.kernels._traverse.compose_add`). Every cell gets the same
     updates and clamps in the same order as on one core and the count is the same; only the
-    float32 sums are rounded in another order (a few ulps). ``bayes`` only: ``thesis`` reads
-    each cell's prior, so ``threads=2`` with it is an error and ``"auto"`` stays on one core.
+    float32 sums are rounded in another order (up to about 2e-5 in log-odds over many
+    updates). ``bayes`` only: ``thesis`` reads each cell's prior, so ``threads=2`` with it
+    is an error and ``"auto"`` stays on one core.
     """
     r_code, u_code = _codes(rasterizer, rule)
     if threads not in THREADS:

@@ -166,17 +166,18 @@ def test_a_lost_update_would_show_far_above_the_rounding():
     assert np.abs(lost.log_odds - one.log_odds).max() > 20 * ROUNDING
 
 
-def test_every_split_gives_the_one_core_grid():
+@pytest.mark.parametrize("rasterizer", RASTERIZERS)
+def test_every_split_gives_the_one_core_grid(rasterizer):
     # the split and the box on their own: each beam index of a small batch as the split
     geometry = GridGeometry(0.1, 31, 23)
     batch = random_batch(7, 30, geometry=geometry)  # origins inside and outside the grid
     grid = start_grid(geometry, 1, 0.15)
     one = grid.copy()
-    n_one = apply_beams(one, batch, threads=1)
+    n_one = apply_beams(one, batch, rasterizer=rasterizer, threads=1)
     for split in range(1, len(batch)):
         plan = bu.ThreadPlan(2, split, (0.0, 0.0), bu._box(batch, geometry, split))
         two = grid.copy()
-        n_two = bu._apply_two_cores(_args(two, batch), batch, geometry, plan)
+        n_two = bu._apply_two_cores(_args(two, batch, rasterizer), batch, geometry, plan)
         assert_same_updates(one, two, n_one, n_two)
         cm, _ = bu._composed_maps(geometry.shape)
         # the box held every composed cell: the merge reset all of them to the identity
@@ -184,11 +185,11 @@ def test_every_split_gives_the_one_core_grid():
         assert (cm[..., 2] == np.inf).all()
 
 
-def _args(grid: OccupancyGrid, batch: BeamBatch) -> tuple:
-    """``apply_beams``'s kernel arguments for ``bayes``/``center_point``, free p 0.3."""
+def _args(grid: OccupancyGrid, batch: BeamBatch, rasterizer: str = "center_point") -> tuple:
+    """``apply_beams``'s kernel arguments for ``bayes`` with ``rasterizer``, free p 0.3."""
     g = grid.geometry
     lo, hi = grid.clamp_log_odds
-    r_code, u_code = bu._codes("center_point", "bayes")
+    r_code, u_code = bu._codes(rasterizer, "bayes")
     return (grid.log_odds, grid.observed, batch.origins_m, batch.angles_rad,
             batch.window_start_m, batch.masses, batch.n_bins, float(g.origin_x_m),
             float(g.origin_y_m), float(g.resolution_m), batch.bin_width_m,
