@@ -60,6 +60,8 @@ def test_readme_entity_paths_exist(recorded):
             continue  # the static vehicle has no footprint
         if entity in ("world/maps/robot_view", "world/maps/sensor/ir"):
             continue  # opinion_pool only: tests/e2e/test_room_recording.py
+        if entity.startswith("world/cameras/"):
+            continue  # a camera's: tests/plugins/vision/test_room_vision.py
         if entity == "metrics/<key>":
             entity = "metrics/observed_cells"
         assert "/" + entity.lstrip("/") in present or entity in present, entity
