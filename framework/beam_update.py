@@ -477,13 +477,21 @@ def free_cells(
     return cells
 
 
-def warm_up(rasterizer: str = "center_point", rule: str = "bayes") -> None:
+def warm_up(rasterizer: str = "center_point", rule: str = "bayes", threads: Threads = 1) -> None:
     """Compile (or load from numba's cache) the kernels a run will use, on a 4 x 4 grid, so
-    that their start-up cost is not counted as run time."""
+    that their start-up cost is not counted as run time; with ``threads`` 2 or ``"auto"``
+    (``bayes``) also the second core's (composed maps, merge)."""
     grid = OccupancyGrid(GridGeometry(0.1, 4, 4))
     beam = BeamBatch(
         np.array([[0.05, 0.05]]), np.array([0.3]), np.array([0.1]), np.array([[0.5, 0.5]]),
         np.array([2], np.int32), 0.1,
     )  # fmt: skip
     apply_beams(grid, beam, rasterizer=rasterizer, rule=rule)
+    if threads != 1 and rule == "bayes":
+        two = BeamBatch(
+            np.repeat(beam.origins_m, 2, axis=0), np.repeat(beam.angles_rad, 2),
+            np.repeat(beam.window_start_m, 2), np.repeat(beam.masses, 2, axis=0),
+            np.repeat(beam.n_bins, 2), 0.1,
+        )  # fmt: skip
+        apply_beams(grid, two, rasterizer=rasterizer, rule=rule, threads=2)
     rasterize_beam(grid.geometry, (0.05, 0.05), 0.3, 0.1, [0.5, 0.5], 0.1, rasterizer)

@@ -260,3 +260,22 @@ def test_an_interrupted_two_core_batch_leaves_no_half_composed_maps(monkeypatch)
     monkeypatch.setattr(bu, "_scratch", scratch)
     one, two, n1, n2 = run_both(batch, OccupancyGrid(geometry), "center_point")
     assert_same_updates(one, two, n1, n2)
+
+
+def test_warm_up_prepares_the_second_cores_kernels():
+    # a run with threads 2 or auto pays the composed kernels' compile or cache load at
+    # start-up (runner.startup_s), not in its first large batch; in a fresh interpreter, so
+    # that no other test has loaded them before
+    import subprocess
+    import sys
+
+    code = (
+        "import framework.beam_update as bu\n"
+        "from framework.kernels import _beam_update as k\n"
+        "composed = lambda: any(s[0].ndim == 3 for s in k.apply_beams_kernel.signatures)\n"
+        "bu.warm_up('center_point', 'bayes')\n"
+        "assert not composed() and not k.merge_composed.signatures\n"
+        "bu.warm_up('center_point', 'bayes', threads='auto')\n"
+        "assert composed() and k.merge_composed.signatures\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)
