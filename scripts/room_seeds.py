@@ -1,0 +1,68 @@
+"""The room experiment's map bars over several seeds (issue 5): accuracy of decided observed
+cells, cross-entropy, and the wall recall (truth-occupied observed cells decided occupied).
+
+Each seed draws other sensor noise and another wheel scale error (the odometry's drift), so
+the spread shows how much of a single run's figure is the draw. Run:
+``.venv/bin/python scripts/room_seeds.py [PIPELINE] [N_SEEDS]`` (default ``room``, 10).
+"""
+
+from __future__ import annotations
+
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from framework.assembly import assemble  # noqa: E402
+from framework.config.pipeline import load_pipeline  # noqa: E402
+from framework.map_quality import assembly_map_quality, wall_cells_reached  # noqa: E402
+from framework.plugin_manager import load_plugins  # noqa: E402
+from framework.recording import Recorder  # noqa: E402
+from framework.runner import Runner  # noqa: E402
+from framework.sim.ground_truth import ground_truth_raster  # noqa: E402
+
+
+def one_seed(source: Path, seed: int, plugins) -> tuple[float, float, float]:
+    """``(accuracy, cross-entropy, wall recall)`` of the pipeline at ``source`` with ``seed``."""
+    data = yaml.safe_load(source.read_text())
+    data["run"]["seed"] = seed
+    data["world"] = str(source.parent / data["world"])
+    with tempfile.TemporaryDirectory(prefix="gridfuse-seeds-") as tmp:
+        path = Path(tmp) / source.name
+        path.write_text(yaml.safe_dump(data))
+        asm = assemble(load_pipeline(path, plugins.registry), plugins.registry, path)
+        Runner(asm, Recorder("seeds", path=None), None).run()
+    quality = assembly_map_quality(asm)
+    assert quality is not None, "the pipeline has no simulated world"
+    grid = asm.fusion.global_map
+    labels = asm.decision.decide(grid)
+    walls = wall_cells_reached(labels, ground_truth_raster(asm.world, asm.geometry), grid.observed)
+    return quality.accuracy_observed, quality.cross_entropy_observed, walls.fraction or 0.0
+
+
+def main() -> None:
+    name = sys.argv[1] if len(sys.argv) > 1 else "room"
+    n = int(sys.argv[2]) if len(sys.argv) > 2 else 10
+    source = ROOT / "pipelines" / f"{name}.yaml"
+    plugins = load_plugins()
+    rows = []
+    print(f"{name}: seed, accuracy (observed), cross-entropy (observed), wall recall")
+    for seed in range(n):
+        rows.append(one_seed(source, seed, plugins))
+        acc, ce, walls = rows[-1]
+        print(f"  {seed:3d}  {acc:.4f}  {ce:.4f}  {100 * walls:5.1f} %", flush=True)
+    acc, _, walls = (np.array(c) for c in zip(*rows, strict=True))
+    print(
+        f"accuracy {acc.min():.3f}-{acc.max():.3f} (median {np.median(acc):.3f}, bar 0.95); "
+        f"wall recall {100 * walls.min():.0f}-{100 * walls.max():.0f} % "
+        f"({int((walls >= 0.8).sum())} of {n} seeds at 80 % or more)"
+    )
+
+
+if __name__ == "__main__":
+    main()
