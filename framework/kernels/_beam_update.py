@@ -408,8 +408,8 @@ def _split_scratch(fs, ks, max_bins):
 def beam_body(target, win, post, cum, memo, bits, masses, b, n, cx, cy, dx, dy, uw, qc, u_free,
               t_hi, pmin, pmax, lmin, lmax, rasterizer, rule):  # fmt: skip
     """One beam of the batch kernel (its frame from :func:`_beam_window`, cell coordinates):
-    free cells, window cells, rule. Returns its cell updates. Shared with the two-core
-    second core's share of a batch, on composed maps (``MODE_COMPOSE``)."""
+    free cells, window cells, rule. Returns its cell updates. The second core runs it
+    unchanged on its share of a batch, with composed maps as the grid (``MODE_COMPOSE``)."""
     lo, obs, mode, _, _, _, _, _, width, height = target
     total = 0
     t1, ray, state = ray_start(cx, cy, dx, dy, 0.0, t_hi, width, height)
