@@ -11,9 +11,12 @@ kernel alone). Cell updates are those ``apply_beams`` reports (free plus window 
 Each row carries the 1-minute load average before and after it (the machine is shared), and
 ``exhaustive`` rows their ratio to ``center_point`` with the same rule.
 
-Two cores (``threads=2``, ``bayes`` only: the second core composes the later part of the
-batch into per-cell clamp maps, merged after; grids equal to one core's up to float32
-rounding, checked): the one-core and two-core runs alternate repetition by repetition, so
+Two cores (``threads=2``, ``bayes`` only), both merges: ``composed`` (the second core
+composes the later part of the batch into per-cell clamp maps, merged after; grids equal to
+one core's up to float32 rounding, checked) and ``increments`` (it sums its part's
+increments into a private grid, added and clamped once; counts and ``observed`` checked
+equal, the largest log-odds difference to one core printed: the clamps bind on this
+workload). The one-core and two-core runs alternate repetition by repetition, so
 both see the same machine load; the row's ``ratio`` is the median one-core time over the
 median two-core time, with both medians, the CPU time of the process per run (both threads)
 and the load. On a machine whose other processes keep both cores busy the second thread gets
@@ -94,14 +97,16 @@ def _time(batches: list[BeamBatch], rasterizer: str, rule: str) -> tuple[float, 
 
 
 def _time_two_cores(
-    batches: list[BeamBatch], rasterizer: str, rule: str
-) -> tuple[float, float, float, float, int]:
+    batches: list[BeamBatch], rasterizer: str, rule: str, merge: str = "composed"
+) -> tuple[float, float, float, float, int, float]:
     """``(median wall s one core, median wall s two cores, median process CPU s of each,
-    cell updates)``, repetitions of the two interleaved; the grids are checked equal."""
+    cell updates, largest |log-odds difference|)``, repetitions of the two interleaved;
+    counts and ``observed`` are checked equal, and (``composed``) the log-odds too."""
     grids = {t: OccupancyGrid(GEOMETRY) for t in (1, 2)}
+    kw = {"rasterizer": rasterizer, "rule": rule, "merge": merge}
     for t, grid in grids.items():  # compile or load cache, start the second thread
         for batch in batches:
-            apply_beams(grid, batch, rasterizer=rasterizer, rule=rule, threads=t)
+            apply_beams(grid, batch, threads=t, **kw)
     wall: dict[int, list[float]] = {1: [], 2: []}
     cpu: dict[int, list[float]] = {1: [], 2: []}
     updates = {1: 0, 2: 0}
@@ -109,21 +114,23 @@ def _time_two_cores(
         for t, grid in grids.items():
             grid.reset()
             t0, c0 = time.perf_counter(), time.process_time()
-            updates[t] = sum(
-                apply_beams(grid, b, rasterizer=rasterizer, rule=rule, threads=t) for b in batches
-            )
+            updates[t] = sum(apply_beams(grid, b, threads=t, **kw) for b in batches)
             wall[t].append(time.perf_counter() - t0)
             cpu[t].append(time.process_time() - c0)
-    same = np.array_equal(grids[1].observed, grids[2].observed) and np.allclose(
-        grids[1].log_odds, grids[2].log_odds, rtol=0.0, atol=1e-4
-    )
-    if updates[1] != updates[2] or not same:
-        raise AssertionError(f"two cores differ from one core ({rule}/{rasterizer})")
+    diff = float(np.abs(grids[1].log_odds - grids[2].log_odds).max())
+    same = np.array_equal(grids[1].observed, grids[2].observed)
+    if updates[1] != updates[2] or not same or (merge == "composed" and diff > 1e-4):
+        raise AssertionError(f"two cores differ from one core ({rule}/{rasterizer}, {merge})")
     med = {t: float(np.median(wall[t])) for t in wall}
-    return med[1], med[2], float(np.median(cpu[1])), float(np.median(cpu[2])), updates[1]
+    cpu1, cpu2 = float(np.median(cpu[1])), float(np.median(cpu[2]))
+    return med[1], med[2], cpu1, cpu2, updates[1], diff
 
 
-TWO_CORE_VARIANTS = [("bayes", "center_point"), ("bayes", "exhaustive")]
+TWO_CORE_VARIANTS = [
+    ("bayes", "center_point", "composed"),
+    ("bayes", "exhaustive", "composed"),
+    ("bayes", "center_point", "increments"),
+]
 
 
 def two_core_rows(workloads: dict[str, list[BeamBatch]], n_beams: int) -> list[dict]:
@@ -131,13 +138,16 @@ def two_core_rows(workloads: dict[str, list[BeamBatch]], n_beams: int) -> list[d
     rows = []
     for name, batches in workloads.items():
         variants = TWO_CORE_VARIANTS if len(batches) == 1 else TWO_CORE_VARIANTS[:1]
-        for rule, rasterizer in variants:
+        for rule, rasterizer, merge in variants:
             load = os.getloadavg()[0]
-            one, two, cpu1, cpu2, updates = _time_two_cores(batches, rasterizer, rule)
+            one, two, cpu1, cpu2, updates, diff = _time_two_cores(batches, rasterizer, rule, merge)
+            label = "two cores" if merge == "composed" else "two cores, increments"
             rows.append(
                 {
                     "workload": name,
-                    "variant": f"{rule}/{rasterizer} two cores",
+                    "variant": f"{rule}/{rasterizer} {label}",
+                    "merge": merge,
+                    "max_log_odds_difference_to_one_core": diff,
                     "beams_per_s": n_beams / two,
                     "cell_updates_per_s": updates / two,
                     "one_core_cell_updates_per_s": updates / one,

@@ -38,7 +38,7 @@ import math
 import os
 import threading
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
@@ -151,6 +151,7 @@ def apply_beams(
     rule: str = "bayes",
     free_probability: float = 0.3,
     threads: Threads = 1,
+    merge: Merge = "composed",
 ) -> int:
     """Update ``grid`` in place with every beam of ``beams``, in batch order.
 
@@ -168,10 +169,21 @@ def apply_beams(
     float32 sums are rounded in another order (up to about 2e-5 in log-odds over many
     updates). ``bayes`` only: ``thesis`` reads each cell's prior, so ``threads=2`` with it
     is an error and ``"auto"`` stays on one core.
+
+    ``merge`` chooses how the second core's part reaches the grid: ``"composed"`` (above:
+    every clamp in order) or ``"increments"``: the second core sums its part's log-odds
+    increments per cell, unclamped, into a private grid, and the merge adds each sum to the
+    grid and clamps once (the issue's "private grids merged over a dirty bounding box"). A
+    cell update there costs what one on the grid does, so the split is even and two cores
+    come nearer to twice one; the grid equals one core's up to float32 rounding while no
+    clamp binds in the second part, and differs where one does (a cell the second part
+    drives into a clamp and back out keeps its overshoot).
     """
     r_code, u_code = _codes(rasterizer, rule)
     if threads not in THREADS:
         raise ValueError(f"threads must be one of {THREADS}, got {threads!r}")
+    if merge not in MERGES:
+        raise ValueError(f"merge must be one of {MERGES}, got {merge!r}")
     if threads == 2 and rule != "bayes":
         raise ValueError(
             f"threads=2 needs rule 'bayes': rule {rule!r} reads each cell's prior, so a "
@@ -209,14 +221,16 @@ def apply_beams(
         u_code,
     )
     if threads != 1 and rule == "bayes" and (threads == 2 or _may_pay(beams, g)):
-        plan = plan_threads(g, beams, rule, threads)
+        plan = plan_threads(g, beams, rule, threads, merge)
         if plan.threads == 2:
-            return _apply_two_cores(args, beams, g, plan)
+            return _apply_two_cores(args, beams, g, plan, merge)
     fs, ks = _scratch(beams.masses.shape[1], beams.bin_width_m / g.resolution_m, g.width, g.height)
     return int(_k.apply_beams_kernel(*args, fs, ks))
 
 
 THREADS = (1, 2, "auto")
+MERGES = ("composed", "increments")
+Merge = Literal["composed", "increments"]
 AUTO_MIN_CELLS = 150_000.0
 """``auto`` uses two cores from this many estimated cell updates per batch: the hand-over
 to the second thread and back costs tens of microseconds, the merge about a nanosecond per
@@ -226,63 +240,72 @@ FIXED_CELLS = 95.0
 COMPOSE_COST = 1.34
 """Cost of a cell update on composed maps (three float32 per cell) against a plain one;
 the second core gets correspondingly fewer beams."""
+INCREMENT_COST = 1.0
+"""The same for summed increments (``merge="increments"``): a cell update costs what one on
+the grid does, and each core merges half the box, so the work is split evenly (the room
+benchmark's best split, measured from 0.46 to 0.54 of the work on this thread)."""
 
 
 @dataclass(frozen=True)
 class ThreadPlan:
     """How :func:`apply_beams` runs a batch: ``threads`` (1 or 2); with two, this thread
     applies beams ``0:split`` to the grid while the second core composes beams ``split:``
-    into private maps (:func:`framework.kernels._traverse.compose_add`), merged over
-    ``box`` (rows, then columns, half-open: where those beams may write) afterwards.
+    into private arrays (composed maps, :func:`framework.kernels._traverse.compose_add`, or
+    summed increments), merged over ``box`` (rows, then columns, half-open: where those
+    beams may write) afterwards; ``None``: the second core finds the box as it starts.
     ``cost`` is the estimated work of each part (cell-update equivalents)."""
 
     threads: int
     split: int
     cost: tuple[float, float]
-    box: tuple[int, int, int, int]
+    box: tuple[int, int, int, int] | None
 
 
-def _beam_costs(beams: BeamBatch, g: GridGeometry) -> np.ndarray:
-    """Estimated work of each beam, in cell updates: its fixed cost and the cells up to the
-    end of its window (at most 1.5 per cell of length, on average 1.27)."""
-    reach = beams.window_start_m + beams.n_bins * beams.bin_width_m
-    return FIXED_CELLS + 1.27 * np.maximum(reach, 0.0) / g.resolution_m
+CELLS_PER_CELL = 1.27
+"""Cells a beam crosses per cell of its length: at most 1.5, on average 1.27."""
 
 
 def _box(beams: BeamBatch, g: GridGeometry, b0: int) -> tuple[int, int, int, int]:
     """Rows and columns (half-open, clipped to the grid) that beams ``b0:`` may write: their
     origins widened by their longest reach, and a cell of rounding."""
-    reach = float(np.max(beams.window_start_m[b0:] + beams.n_bins[b0:] * beams.bin_width_m))
-    xy = beams.origins_m[b0:]
-    lo_x = (float(xy[:, 0].min()) - reach - g.origin_x_m) / g.resolution_m
-    hi_x = (float(xy[:, 0].max()) + reach - g.origin_x_m) / g.resolution_m
-    lo_y = (float(xy[:, 1].min()) - reach - g.origin_y_m) / g.resolution_m
-    hi_y = (float(xy[:, 1].max()) + reach - g.origin_y_m) / g.resolution_m
+    x_min, x_max, y_min, y_max, reach = _k.reach_extent(
+        beams.origins_m, beams.window_start_m, beams.n_bins, beams.bin_width_m, b0)  # fmt: skip
+    lo_x = (x_min - reach - g.origin_x_m) / g.resolution_m
+    hi_x = (x_max + reach - g.origin_x_m) / g.resolution_m
+    lo_y = (y_min - reach - g.origin_y_m) / g.resolution_m
+    hi_y = (y_max + reach - g.origin_y_m) / g.resolution_m
     c0, c1 = max(0, int(math.floor(lo_x)) - 1), min(g.width, int(math.floor(hi_x)) + 2)
     r0, r1 = max(0, int(math.floor(lo_y)) - 1), min(g.height, int(math.floor(hi_y)) + 2)
     return r0, max(r0, r1), c0, max(c0, c1)
 
 
 def plan_threads(
-    geometry: GridGeometry, beams: BeamBatch, rule: str, threads: Threads
+    geometry: GridGeometry,
+    beams: BeamBatch,
+    rule: str,
+    threads: Threads,
+    merge: Merge = "composed",
 ) -> ThreadPlan:
     """The split of a batch between two cores, balancing the estimated work (the second
-    core's cells cost :data:`COMPOSE_COST`), and for ``"auto"`` whether two cores pay:
+    core's cells cost :data:`COMPOSE_COST`, or :data:`INCREMENT_COST` with ``merge=
+    "increments"``), and for ``"auto"`` whether two cores pay:
     ``bayes`` (``thesis`` reads each cell's prior, so its beams cannot be split), enough
     work (:data:`AUTO_MIN_CELLS`, and four times the merge's box) and a second CPU this
     process may use."""
     n = len(beams)
-    cost = _beam_costs(beams, geometry)
-    total = float(cost.sum())
-    before = np.cumsum(cost)
-    # this thread takes beams 0:split, about COMPOSE_COST / (1 + COMPOSE_COST) of the work
-    split = int(np.searchsorted(before, total * COMPOSE_COST / (1.0 + COMPOSE_COST)))
-    split = min(max(split, 1), n - 1) if n >= 2 else n
-    box = _box(beams, geometry, split) if split < n else (0, 0, 0, 0)
-    first = float(before[split - 1]) if split else 0.0
+    # this thread takes beams 0:split, about c / (1 + c) of the work (c the second's cost)
+    c = COMPOSE_COST if merge == "composed" else INCREMENT_COST
+    args = (beams.window_start_m, beams.n_bins, beams.bin_width_m, geometry.resolution_m,
+            FIXED_CELLS, CELLS_PER_CELL)  # fmt: skip
+    split, first, total = _k.split_by_cost(*args, c / (1.0 + c))
+    if n >= 2 and not 1 <= split <= n - 1:  # each core gets a beam
+        split = min(max(split, 1), n - 1)
+        first = total * split / n
     part = (first, total - first)
     use = 2 if n >= 2 and rule == "bayes" else 1
+    box = None  # for threads 2, the second core finds it while this one works
     if threads == "auto" and use == 2:
+        box = _box(beams, geometry, split)
         box_cells = (box[1] - box[0]) * (box[3] - box[2])
         if _usable_cpus() < 2 or total < max(AUTO_MIN_CELLS, 4.0 * box_cells):
             use = 1
@@ -337,6 +360,18 @@ def _composed_maps(shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
     return _PRIVATE.cm, _PRIVATE.cobs
 
 
+def _increment_grids(shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """The second core's private grid of summed increments (float32 zeros) and its
+    ``observed`` (the cells it updated), per calling thread and grid shape, as
+    :func:`_composed_maps` (the merge resets them)."""
+    if getattr(_PRIVATE, "inc_shape", None) != shape or getattr(_PRIVATE, "inc_dirty", False):
+        _PRIVATE.inc = np.zeros(shape, np.float32)
+        _PRIVATE.inc_obs = np.zeros(shape, np.bool_)
+        _PRIVATE.inc_shape = shape
+        _PRIVATE.inc_dirty = False
+    return _PRIVATE.inc, _PRIVATE.inc_obs
+
+
 def _beam_slice(args: tuple, b0: int, b1: int) -> tuple:
     return tuple(a[b0:b1] if i in _BEAM_ARGS else a for i, a in enumerate(args))
 
@@ -345,29 +380,116 @@ _BEAM_ARGS = frozenset(range(2, 7))  # origins, angles, window starts, masses, n
 
 
 def _compose_part(args: tuple, cm: np.ndarray, cobs: np.ndarray, g: GridGeometry) -> int:
+    """The second core's part into private arrays: composed maps, or (``args`` with the
+    clamps at infinity) summed increments."""
     fs, ks = _scratch(args[5].shape[1], args[10] / g.resolution_m, g.width, g.height)
     return int(_k.apply_beams_kernel(cm, cobs, *args[2:], fs, ks))
 
 
-def _apply_two_cores(args: tuple, beams: BeamBatch, g: GridGeometry, plan: ThreadPlan) -> int:
+_LMIN_ARG = 14  # the kernel's log-odds clamps (lmin, lmax) are arguments 14 and 15
+
+
+@dataclass
+class _Handover:
+    """What the two threads of a batch share: the merge's ``box`` (found by the second core
+    when the plan has none, before its beams) and, for summed increments, the ``barrier``
+    both pass once their beams are done, before each merges half the box (aborted when
+    this thread's part fails: then nothing is merged)."""
+
+    box: tuple[int, int, int, int] | None
+    barrier: threading.Barrier = field(default_factory=lambda: threading.Barrier(2))
+
+
+def _merge_increments(
+    lo: np.ndarray,
+    obs: np.ndarray,
+    inc: np.ndarray,
+    touched: np.ndarray,
+    rows: tuple,
+    clamps: tuple,
+) -> None:
+    """:func:`framework.kernels._beam_update.merge_increments` of the box ``rows`` (rows,
+    then columns) on the 2-D grid and private arrays, as the flat views it takes."""
+    flat = (lo.reshape(-1), obs.reshape(-1).view(np.uint8), inc.reshape(-1),
+            touched.reshape(-1).view(np.uint8))  # fmt: skip
+    _k.merge_increments(*flat, lo.shape[1], *rows, *clamps)
+
+
+def _halves(box: tuple[int, int, int, int]) -> tuple[tuple, tuple]:
+    """The merge box split by rows: this thread's half and the second core's."""
+    r0, r1, c0, c1 = box
+    mid = (r0 + r1) // 2
+    return (r0, mid, c0, c1), (mid, r1, c0, c1)
+
+
+def _second_core(
+    args: tuple,
+    priv: np.ndarray,
+    pobs: np.ndarray,
+    g: GridGeometry,
+    beams: BeamBatch,
+    split: int,
+    hand: _Handover,
+    merge: Merge,
+    clamps: tuple,
+) -> int:
+    """The pool thread's side of a batch: the merge box if the plan has none, its beams into
+    the private arrays, then for summed increments (once both parts are done) its half of
+    the merge."""
+    if hand.box is None:
+        hand.box = _box(beams, g, split)
+    total = _compose_part(args, priv, pobs, g)
+    if merge == "increments":
+        try:
+            hand.barrier.wait()
+        except threading.BrokenBarrierError:  # this thread's part failed: merge nothing
+            return total
+        _merge_increments(args[0], args[1], priv, pobs, _halves(hand.box)[1], clamps)
+    return total
+
+
+def _apply_two_cores(
+    args: tuple, beams: BeamBatch, g: GridGeometry, plan: ThreadPlan, merge: Merge = "composed"
+) -> int:
     """Beams ``0:split`` on this thread into the grid, beams ``split:`` at the same time on
-    the pool's thread into composed maps, then the maps applied to the grid: every cell gets
-    its clamped updates in batch order, as on one core (sums rounded in another order)."""
+    the pool's thread into private arrays, then those applied to the grid: composed maps
+    give every cell its clamped updates in batch order, as on one core (sums rounded in
+    another order); summed increments are added and clamped once (see :func:`apply_beams`),
+    each core merging half the box's rows."""
     lo, obs = args[0], args[1]
-    cm, cobs = _composed_maps(lo.shape)
     n = len(beams)
-    # dirty until merged: maps left composed by an interrupted call are built anew next time
-    _PRIVATE.dirty = True
-    far = _pool().submit(_compose_part, _beam_slice(args, plan.split, n), cm, cobs, g)
+    far_args = _beam_slice(args, plan.split, n)
+    clamps = (np.float32(args[_LMIN_ARG]), np.float32(args[_LMIN_ARG + 1]))
+    if merge == "composed":
+        priv, pobs = _composed_maps(lo.shape)
+        # dirty until merged: maps left composed by an interrupted call are built anew
+        _PRIVATE.dirty = True
+    else:
+        priv, pobs = _increment_grids(lo.shape)
+        _PRIVATE.inc_dirty = True
+        far_args = far_args[:_LMIN_ARG] + (-math.inf, math.inf) + far_args[_LMIN_ARG + 2 :]
+    hand = _Handover(plan.box)
+    far = _pool().submit(_second_core, far_args, priv, pobs, g, beams, plan.split, hand, merge,
+                         clamps)  # fmt: skip
     try:
         fs, ks = _scratch(beams.masses.shape[1], beams.bin_width_m / g.resolution_m, g.width,
                           g.height)  # fmt: skip
         total = int(_k.apply_beams_kernel(*_beam_slice(args, 0, plan.split), fs, ks))
-    finally:
+    except BaseException:
+        hand.barrier.abort()
+        far.result()
+        raise
+    if merge == "increments":
+        hand.barrier.wait()
+        assert hand.box is not None
+        _merge_increments(lo, obs, priv, pobs, _halves(hand.box)[0], clamps)
         total_far = far.result()
-    r0, r1, c0, c1 = plan.box
-    _k.merge_composed(lo, obs, cm, r0, r1, c0, c1)
-    _PRIVATE.dirty = False
+        _PRIVATE.inc_dirty = False
+    else:
+        total_far = far.result()
+        assert hand.box is not None
+        _k.merge_composed(lo, obs, priv, *hand.box)
+        _PRIVATE.dirty = False
     return total + total_far
 
 
@@ -477,10 +599,15 @@ def free_cells(
     return cells
 
 
-def warm_up(rasterizer: str = "center_point", rule: str = "bayes", threads: Threads = 1) -> None:
+def warm_up(
+    rasterizer: str = "center_point",
+    rule: str = "bayes",
+    threads: Threads = 1,
+    merge: Merge = "composed",
+) -> None:
     """Compile (or load from numba's cache) the kernels a run will use, on a 4 x 4 grid, so
     that their start-up cost is not counted as run time; with ``threads`` 2 or ``"auto"``
-    (``bayes``) also the second core's (composed maps, merge)."""
+    (``bayes``) also the second core's (composed maps or summed increments, and the merge)."""
     grid = OccupancyGrid(GridGeometry(0.1, 4, 4))
     beam = BeamBatch(
         np.array([[0.05, 0.05]]), np.array([0.3]), np.array([0.1]), np.array([[0.5, 0.5]]),
@@ -493,5 +620,5 @@ def warm_up(rasterizer: str = "center_point", rule: str = "bayes", threads: Thre
             np.repeat(beam.window_start_m, 2), np.repeat(beam.masses, 2, axis=0),
             np.repeat(beam.n_bins, 2), 0.1,
         )  # fmt: skip
-        apply_beams(grid, two, rasterizer=rasterizer, rule=rule, threads=2)
+        apply_beams(grid, two, rasterizer=rasterizer, rule=rule, threads=2, merge=merge)
     rasterize_beam(grid.geometry, (0.05, 0.05), 0.3, 0.1, [0.5, 0.5], 0.1, rasterizer)

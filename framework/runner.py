@@ -126,7 +126,8 @@ class Runner:
         """Run from 0 to ``run.duration_s`` and return the summary."""
         t_start = time.perf_counter()
         fusion = self.asm.config.fusion
-        warm_up(fusion.rasterizer, fusion.rule, fusion.threads)  # numba compile or cache load
+        # numba compile or cache load
+        warm_up(fusion.rasterizer, fusion.rule, fusion.threads, fusion.two_core_merge)
         self.asm.fusion.warm_up()  # the strategy's own kernels (the opinion pool's blur)
         self.startup_s = time.perf_counter() - t_start
         t0 = time.perf_counter()

@@ -43,6 +43,13 @@ class FusionConfig(BaseModel):
         "view of a few hundred beams never pays for the hand-over, and one core gives the "
         "same maps on every machine to the bit.",
     )
+    two_core_merge: Literal["composed", "increments"] = Field(
+        "composed",
+        description="How the second core's part reaches the grid (framework.beam_update."
+        "apply_beams): composed per-cell clamp maps (every clamp in order, as one core) or "
+        "summed increments added and clamped once (faster, nearer twice one core; differs "
+        "from one core where a clamp binds in the second part).",
+    )
 
     @model_validator(mode="after")
     def _two_cores_need_bayes(self) -> FusionConfig:

@@ -66,6 +66,7 @@ def update_with_view(
         rule=config.rule,
         free_probability=config.free_p(),
         threads=config.threads,
+        merge=config.two_core_merge,
     )
     return FusionStep(int(valid.sum()), updates, origins, angles)
 

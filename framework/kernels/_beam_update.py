@@ -543,3 +543,79 @@ def merge_composed(log_odds, observed, cm, r0, r1, c0, c1):
                 cm[iy, ix, 0] = 0.0
                 cm[iy, ix, 1] = -np.inf
                 cm[iy, ix, 2] = np.inf
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def merge_increments(lo, obs, inc, touched, width, r0, r1, c0, c1, lmin, lmax):
+    """Add the second core's summed increments to the grid over rows ``r0:r1``, columns
+    ``c0:c1``, clamped once to ``[lmin, lmax]`` (float32); mark the cells it updated
+    (``touched``) observed; reset ``inc``/``touched`` for the next batch. Flat arrays
+    (``observed`` and ``touched`` as uint8). A cell the second core did not update has
+    ``inc == 0`` and keeps its log-odds bit for bit: every update leaves a cell within the
+    clamps, so clamping it again changes nothing (``-0.0`` may become ``+0.0``). No select,
+    so each row's loops vectorise (with one a merge took three times as long)."""
+    for iy in range(r0, r1):
+        a, b = iy * width + c0, iy * width + c1
+        # row views: indexing the whole array at a computed offset kept numba's negative-
+        # index fix-up in the loop, which then did not vectorise (five times slower)
+        row_lo, row_inc, row_obs, row_t = lo[a:b], inc[a:b], obs[a:b], touched[a:b]
+        for i in range(b - a):
+            x = row_lo[i] + row_inc[i]
+            x = lmin if x < lmin else x
+            row_lo[i] = lmax if x > lmax else x
+        for i in range(b - a):
+            row_obs[i] |= row_t[i]
+        row_inc[:] = 0.0
+        row_t[:] = 0
+
+
+SPLIT_SAMPLES = 1024
+"""Beams :func:`split_by_cost` looks at in a larger batch (every ``n // 1024``-th)."""
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _beam_work(window_start, n_bins, bin_width, fixed, per_m, b):
+    """Estimated work of beam ``b`` in cell updates: ``fixed`` plus ``per_m`` cells per
+    metre up to its window's end."""
+    return fixed + per_m * max(window_start[b] + n_bins[b] * bin_width, 0.0)
+
+
+@njit(cache=True, nogil=True)
+def split_by_cost(window_start, n_bins, bin_width, res, fixed, per_cell, share):
+    """Split a batch by its beams' estimated work (:func:`_beam_work`, ``per_cell`` cells
+    per cell of ``res`` metres): returns ``(split, work of beams 0:split, total work)``,
+    ``split`` the first beam at which the running work passes ``share`` of the total (``n``
+    if none). A batch of more than :data:`SPLIT_SAMPLES` beams is estimated from every ``s
+    = n // SPLIT_SAMPLES``-th beam (each standing for ``s``), so the split falls on a
+    multiple of ``s``: about 2 us for 18 000 beams, where summing every beam took 20 us
+    and numpy's temporaries 100 us."""
+    n = window_start.shape[0]
+    s = max(1, n // SPLIT_SAMPLES)
+    per_m = per_cell / res
+    total = 0.0
+    for b in range(0, n, s):
+        total += min(s, n - b) * _beam_work(window_start, n_bins, bin_width, fixed, per_m, b)
+    target = share * total
+    acc = 0.0
+    for b in range(0, n, s):
+        w = min(s, n - b) * _beam_work(window_start, n_bins, bin_width, fixed, per_m, b)
+        if acc + w > target:
+            return b, acc, total
+        acc += w
+    return n, acc, total
+
+
+@njit(cache=True, nogil=True, fastmath=True)
+def reach_extent(origins, window_start, n_bins, bin_width, b0):
+    """``(x_min, x_max, y_min, y_max, reach)`` of beams ``b0:``: their origins' extent and
+    their longest reach to a window's end (metres); the inputs are finite (checked by
+    ``BeamBatch``), so fastmath's min/max are exact and vectorise."""
+    x_min = y_min = np.inf
+    x_max = y_max = reach = -np.inf
+    for b in range(b0, window_start.shape[0]):
+        x_min = min(x_min, origins[b, 0])
+        x_max = max(x_max, origins[b, 0])
+        y_min = min(y_min, origins[b, 1])
+        y_max = max(y_max, origins[b, 1])
+        reach = max(reach, window_start[b] + n_bins[b] * bin_width)
+    return x_min, x_max, y_min, y_max, reach

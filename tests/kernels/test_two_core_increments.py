@@ -1,0 +1,235 @@
+"""Two-core mode with summed increments (``merge="increments"``, issue 7 item 2: "private
+grids merged over a dirty bounding box"): the second core sums its part's log-odds
+increments per cell, unclamped, and the merge adds each sum and clamps once.
+
+While no clamp binds, every cell gets the same updates as on one core: the count and the
+``observed`` marks equal, the log-odds equal up to float32 rounding (a lost or doubled
+update shows far above it, checked below). Where a clamp binds in the second part the grid
+differs from one core's by design; the merge itself is tested cell by cell."""
+
+from __future__ import annotations
+
+import dataclasses
+import threading
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+import framework.beam_update as bu
+from framework.beam_update import RASTERIZERS, apply_beams, plan_threads
+from framework.grid import GridGeometry, OccupancyGrid
+from framework.kernels import _beam_update as _k
+from tests.kernels.test_two_core import (
+    GEOMETRIES,
+    ROUNDING,
+    SETTINGS,
+    _args,
+    assert_same_updates,
+    scans,
+    start_grid,
+)
+from tests.kernels.test_update_rules import random_batch
+
+UNCLAMPED = 1e-12
+"""Grid clamps (P) far outside what these batches reach (log-odds +-27.6)."""
+
+
+def unclamped_batch(seed: int, n: int, geometry: GridGeometry, shared: bool):
+    """:func:`random_batch` with every window of at least two bins and every bin's mass at
+    least 2 %: each cell probability then lies strictly inside (0, 1), so its log-odds
+    increment is finite and a few units at most, and no clamp binds (a zero mass would be
+    clipped to the clamp itself)."""
+    b = random_batch(seed, n, geometry=geometry, shared_model=shared)
+    n_bins = np.maximum(b.n_bins, 2)
+    masses = np.zeros_like(b.masses)
+    for i, k in enumerate(n_bins):
+        m = b.masses[i, :k] + 0.02
+        masses[i, :k] = m / m.sum()
+    return dataclasses.replace(b, masses=masses, n_bins=n_bins)
+
+
+def moderate_grid(geometry: GridGeometry, seed: int) -> OccupancyGrid:
+    """A grid with :data:`UNCLAMPED` clamps, log-odds within +-3 and some cells observed."""
+    grid = start_grid(geometry, seed, UNCLAMPED)
+    grid.log_odds[...] = np.random.default_rng(seed).uniform(-3, 3, geometry.shape)
+    return grid
+
+
+def run_both(batch, grid, rasterizer, free_p=0.3, threads=2):
+    one, two = grid.copy(), grid.copy()
+    kw = dict(rasterizer=rasterizer, rule="bayes", free_probability=free_p)
+    n_one = apply_beams(one, batch, threads=1, **kw)
+    n_two = apply_beams(two, batch, threads=threads, merge="increments", **kw)
+    return one, two, n_one, n_two
+
+
+@SETTINGS
+@given(
+    st.integers(0, 2**32 - 1),
+    st.sampled_from(RASTERIZERS),
+    st.sampled_from([0.3, 0.55]),
+    st.booleans(),
+    st.sampled_from([0, 1]),
+)
+def test_random_batches_equal_one_core_unclamped(seed, rasterizer, free_p, shared, geo):
+    # no clamp binds: no update lost or doubled against one core
+    geometry = GEOMETRIES[geo]
+    batch = unclamped_batch(seed, 40, geometry, shared)
+    one, two, n1, n2 = run_both(batch, moderate_grid(geometry, seed), rasterizer, free_p)
+    assert_same_updates(one, two, n1, n2)
+
+
+def test_a_lost_update_would_show_far_above_the_rounding():
+    geometry = GridGeometry(0.1, 60, 45)
+    batch = unclamped_batch(2, 200, geometry, False)  # its last beam's free cells: -0.85
+    one, two, n1, n2 = run_both(batch, moderate_grid(geometry, 3), "center_point")
+    assert_same_updates(one, two, n1, n2)
+    fields = ("origins_m", "angles_rad", "window_start_m", "masses", "n_bins")
+    short = dataclasses.replace(batch, **{f: getattr(batch, f)[:-1] for f in fields})
+    lost = moderate_grid(geometry, 3)
+    apply_beams(lost, short, threads=2, merge="increments")
+    assert np.abs(lost.log_odds - one.log_odds).max() > 20 * ROUNDING
+
+
+@pytest.mark.parametrize("rasterizer", RASTERIZERS)
+def test_every_split_gives_the_one_core_grid_and_resets_the_private_grid(rasterizer):
+    geometry = GridGeometry(0.1, 31, 23)
+    batch = unclamped_batch(7, 30, geometry, False)  # origins inside and outside the grid
+    grid = moderate_grid(geometry, 1)
+    one = grid.copy()
+    n_one = apply_beams(one, batch, rasterizer=rasterizer, threads=1)
+    for split in range(1, len(batch)):
+        # the box given, and found by the second core (None)
+        for box in (bu._box(batch, geometry, split), None):
+            plan = bu.ThreadPlan(2, split, (0.0, 0.0), box)
+            two = grid.copy()
+            args = _args(two, batch, rasterizer)
+            n_two = bu._apply_two_cores(args, batch, geometry, plan, "increments")
+            assert_same_updates(one, two, n_one, n_two)
+            inc, touched = bu._increment_grids(geometry.shape)
+            assert not inc.any() and not touched.any()  # the merge reset all of it
+
+
+def test_the_merge_adds_and_clamps_touched_cells_and_leaves_the_rest_bit_for_bit():
+    rng = np.random.default_rng(4)
+    shape = (7, 9)
+    lmin, lmax = np.float32(-2.0), np.float32(2.5)
+    lo = rng.uniform(lmin, lmax, shape).astype(np.float32)
+    obs = rng.uniform(size=shape) < 0.3
+    touched = rng.uniform(size=shape) < 0.5
+    inc = np.where(touched, rng.uniform(-4, 4, shape), 0.0).astype(np.float32)
+    box = (1, 6, 2, 8)
+    expect_lo, expect_obs = lo.copy(), obs.copy()
+    r0, r1, c0, c1 = box
+    inner = np.zeros(shape, bool)
+    inner[r0:r1, c0:c1] = True
+    hit = inner & touched
+    expect_lo[hit] = np.clip(lo[hit] + inc[hit], lmin, lmax)
+    expect_obs |= hit
+    inc0, touched0 = inc.copy(), touched.copy()
+    bu._merge_increments(lo, obs, inc, touched, box, (lmin, lmax))
+    assert _k.merge_increments.signatures
+    np.testing.assert_array_equal(lo, expect_lo)  # untouched cells: the same bits
+    np.testing.assert_array_equal(obs, expect_obs)
+    assert not inc[inner].any() and not touched[inner].any()
+    np.testing.assert_array_equal(inc[~inner], inc0[~inner])  # outside the box: left
+    np.testing.assert_array_equal(touched[~inner], touched0[~inner])
+
+
+def test_with_clamps_binding_the_difference_is_the_clamps_only():
+    # narrow clamps and the batch three times: the grids differ, but only in cells the
+    # second part drove against a clamp; a grid the second part never clamps is equal
+    geometry = GridGeometry(0.1, 60, 45)
+    batch = scans(geometry, 3, seed=5)
+    grid = start_grid(geometry, 2, 0.2)
+    one, two = grid.copy(), grid.copy()
+    for _ in range(3):
+        apply_beams(one, batch, threads=1)
+        apply_beams(two, batch, threads=2, merge="increments")
+    lmin, lmax = one.clamp_log_odds
+    assert (one.log_odds == lmin).any()
+    np.testing.assert_array_equal(two.observed, one.observed)
+    differ = np.abs(two.log_odds - one.log_odds) > ROUNDING
+    assert differ.any()
+    assert (two.log_odds >= lmin).all() and (two.log_odds <= lmax).all()
+
+
+def test_plan_splits_increments_evenly_and_auto_runs_them():
+    geometry = GridGeometry(0.1, 250, 200)
+    large = scans(geometry, 40, seed=5, range_m=5.0)
+    plan = plan_threads(geometry, large, "bayes", 2, "increments")
+    first, second = plan.cost
+    assert plan.box is None and abs(first - second) < 0.01 * (first + second)
+    composed = plan_threads(geometry, large, "bayes", 2, "composed")
+    assert composed.split > plan.split  # composed cells cost more: fewer beams for it
+    # auto splits it (a second CPU permitting); 40 scans from one spot each clamp cells
+    # near the origins, so only the counts and marks must equal one core's here
+    one, two, n1, n2 = run_both(large, OccupancyGrid(geometry), "center_point", threads="auto")
+    assert n1 == n2
+    np.testing.assert_array_equal(one.observed, two.observed)
+
+
+def test_an_interrupted_batch_merges_nothing_and_the_next_one_is_whole(monkeypatch):
+    geometry = GridGeometry(0.1, 60, 45)
+    batch = unclamped_batch(9, 300, geometry, False)
+    grid = moderate_grid(geometry, 5)
+    before = grid.copy()
+    scratch = bu._scratch
+
+    def failing(*a):
+        if threading.current_thread() is threading.main_thread():
+            raise KeyboardInterrupt
+        return scratch(*a)
+
+    monkeypatch.setattr(bu, "_scratch", failing)
+    with pytest.raises(KeyboardInterrupt):
+        apply_beams(grid, batch, threads=2, merge="increments")
+    # the second core's half of the merge did not run: the grid is as it was
+    np.testing.assert_array_equal(grid.log_odds, before.log_odds)
+    np.testing.assert_array_equal(grid.observed, before.observed)
+    monkeypatch.setattr(bu, "_scratch", scratch)
+    one, two, n1, n2 = run_both(batch, before, "center_point")
+    assert_same_updates(one, two, n1, n2)
+
+
+def test_merge_is_checked_and_the_fusion_config_passes_it(monkeypatch):
+    from framework.fusion.base import FusionConfig
+    from framework.fusion.global_grid import update_with_view
+
+    with pytest.raises(ValueError, match="merge must be one of"):
+        apply_beams(OccupancyGrid(GEOMETRIES[0]), random_batch(0, 3), merge="sum")  # type: ignore[arg-type]
+    cfg = FusionConfig(threads=2, two_core_merge="increments")
+    seen = {}
+
+    def spy(grid, batch, **kw):
+        seen.update(kw)
+        return 0
+
+    import framework.fusion.global_grid as gg
+    from framework.blackboard import DropCounter
+    from framework.geometry import Pose2D
+    from framework.observations import RangeObservation
+    from framework.sensor_models import GaussianRangeModel
+
+    monkeypatch.setattr(gg, "apply_beams", spy)
+    obs = RangeObservation(0, "s", np.zeros((1, 2)), np.zeros(1), np.ones(1), np.ones(1, bool))
+    update_with_view(OccupancyGrid(GEOMETRIES[1]), GaussianRangeModel(0.05, 0.1), obs,
+                     Pose2D(1.0, 1.0, 0.0), cfg, DropCounter())  # fmt: skip
+    assert seen["merge"] == "increments" and seen["threads"] == 2
+
+
+def test_warm_up_prepares_the_increments_merge():
+    import subprocess
+    import sys
+
+    code = (
+        "import framework.beam_update as bu\n"
+        "from framework.kernels import _beam_update as k\n"
+        "bu.warm_up('center_point', 'bayes', threads=2)\n"
+        "assert not k.merge_increments.signatures\n"
+        "bu.warm_up('center_point', 'bayes', threads=2, merge='increments')\n"
+        "assert k.merge_increments.signatures\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)
