@@ -50,13 +50,23 @@ def assert_same_updates(one: OccupancyGrid, two: OccupancyGrid, n_one: int, n_tw
     np.testing.assert_allclose(two.log_odds, one.log_odds, rtol=0, atol=ROUNDING)
 
 
-def run_both(batch, grid, rasterizer, free_p=0.3, repeats=1, threads=2):
+RANDOM_BATCHES = given(
+    st.integers(0, 2**32 - 1),
+    st.sampled_from(RASTERIZERS),
+    st.sampled_from([0.3, 0.55]),
+    st.booleans(),
+    st.sampled_from([0, 1]),
+)
+"""A random batch's seed, rasterizer, free probability, shared model and geometry index."""
+
+
+def run_both(batch, grid, rasterizer, free_p=0.3, repeats=1, threads=2, merge="composed"):
     one, two = grid.copy(), grid.copy()
     n_one = n_two = 0
     for _ in range(repeats):
         kw = dict(rasterizer=rasterizer, rule="bayes", free_probability=free_p)
         n_one += apply_beams(one, batch, threads=1, **kw)
-        n_two += apply_beams(two, batch, threads=threads, **kw)
+        n_two += apply_beams(two, batch, threads=threads, merge=merge, **kw)
     return one, two, n_one, n_two
 
 
@@ -99,13 +109,7 @@ def test_a_composed_map_is_the_clamped_additions_in_order(values, start, half_wi
 
 
 @SETTINGS
-@given(
-    st.integers(0, 2**32 - 1),
-    st.sampled_from(RASTERIZERS),
-    st.sampled_from([0.3, 0.55]),
-    st.booleans(),
-    st.sampled_from([0, 1]),
-)
+@RANDOM_BATCHES
 def test_random_batches_equal_one_core_unclamped(seed, rasterizer, free_p, shared, geo):
     # clamps far outside what the updates reach (1e-12): no update lost against one core
     geometry = GEOMETRIES[geo]
@@ -240,13 +244,11 @@ def test_a_fusion_config_refuses_two_cores_with_the_thesis_rule():
         FusionConfig(rule="thesis", threads=2)
 
 
-def test_an_interrupted_two_core_batch_leaves_no_half_composed_maps(monkeypatch):
-    # the main thread's part fails (as a KeyboardInterrupt would) after the second core has
-    # composed its part: the next batch must not merge those maps
+def interrupt(monkeypatch, grid: OccupancyGrid, batch: BeamBatch, merge: str = "composed"):
+    """Run ``batch`` on two cores with this thread's part failing (as a KeyboardInterrupt
+    would), the second core's part done; the failure is undone afterwards."""
     import threading
 
-    geometry = GridGeometry(0.1, 60, 45)
-    batch = scans(geometry, 2, seed=9)
     scratch = bu._scratch
 
     def failing(*a):
@@ -256,8 +258,15 @@ def test_an_interrupted_two_core_batch_leaves_no_half_composed_maps(monkeypatch)
 
     monkeypatch.setattr(bu, "_scratch", failing)
     with pytest.raises(KeyboardInterrupt):
-        apply_beams(OccupancyGrid(geometry), batch, threads=2)
+        apply_beams(grid, batch, threads=2, merge=merge)
     monkeypatch.setattr(bu, "_scratch", scratch)
+
+
+def test_an_interrupted_two_core_batch_leaves_no_half_composed_maps(monkeypatch):
+    # the next batch must not merge the maps the second core composed for the failed one
+    geometry = GridGeometry(0.1, 60, 45)
+    batch = scans(geometry, 2, seed=9)
+    interrupt(monkeypatch, OccupancyGrid(geometry), batch)
     one, two, n1, n2 = run_both(batch, OccupancyGrid(geometry), "center_point")
     assert_same_updates(one, two, n1, n2)
 

@@ -10,19 +10,18 @@ differs from one core's by design; the merge itself is tested cell by cell."""
 from __future__ import annotations
 
 import dataclasses
-import threading
 
 import numpy as np
 import pytest
-from hypothesis import given
-from hypothesis import strategies as st
 
 import framework.beam_update as bu
 from framework.beam_update import RASTERIZERS, apply_beams, plan_threads
 from framework.grid import GridGeometry, OccupancyGrid
 from framework.kernels import _beam_update as _k
+from tests.kernels import test_two_core as two_core
 from tests.kernels.test_two_core import (
     GEOMETRIES,
+    RANDOM_BATCHES,
     ROUNDING,
     SETTINGS,
     _args,
@@ -58,21 +57,11 @@ def moderate_grid(geometry: GridGeometry, seed: int) -> OccupancyGrid:
 
 
 def run_both(batch, grid, rasterizer, free_p=0.3, threads=2):
-    one, two = grid.copy(), grid.copy()
-    kw = dict(rasterizer=rasterizer, rule="bayes", free_probability=free_p)
-    n_one = apply_beams(one, batch, threads=1, **kw)
-    n_two = apply_beams(two, batch, threads=threads, merge="increments", **kw)
-    return one, two, n_one, n_two
+    return two_core.run_both(batch, grid, rasterizer, free_p, threads=threads, merge="increments")
 
 
 @SETTINGS
-@given(
-    st.integers(0, 2**32 - 1),
-    st.sampled_from(RASTERIZERS),
-    st.sampled_from([0.3, 0.55]),
-    st.booleans(),
-    st.sampled_from([0, 1]),
-)
+@RANDOM_BATCHES
 def test_random_batches_equal_one_core_unclamped(seed, rasterizer, free_p, shared, geo):
     # no clamp binds: no update lost or doubled against one core
     geometry = GEOMETRIES[geo]
@@ -176,20 +165,10 @@ def test_an_interrupted_batch_merges_nothing_and_the_next_one_is_whole(monkeypat
     batch = unclamped_batch(9, 300, geometry, False)
     grid = moderate_grid(geometry, 5)
     before = grid.copy()
-    scratch = bu._scratch
-
-    def failing(*a):
-        if threading.current_thread() is threading.main_thread():
-            raise KeyboardInterrupt
-        return scratch(*a)
-
-    monkeypatch.setattr(bu, "_scratch", failing)
-    with pytest.raises(KeyboardInterrupt):
-        apply_beams(grid, batch, threads=2, merge="increments")
+    two_core.interrupt(monkeypatch, grid, batch, "increments")
     # the second core's half of the merge did not run: the grid is as it was
     np.testing.assert_array_equal(grid.log_odds, before.log_odds)
     np.testing.assert_array_equal(grid.observed, before.observed)
-    monkeypatch.setattr(bu, "_scratch", scratch)
     one, two, n1, n2 = run_both(batch, before, "center_point")
     assert_same_updates(one, two, n1, n2)
 
