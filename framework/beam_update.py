@@ -240,10 +240,11 @@ FIXED_CELLS = 95.0
 COMPOSE_COST = 1.34
 """Cost of a cell update on composed maps (three float32 per cell) against a plain one;
 the second core gets correspondingly fewer beams."""
-INCREMENT_COST = 1.0
+INCREMENT_COST = 1.02
 """The same for summed increments (``merge="increments"``): a cell update costs what one on
-the grid does, and each core merges half the box, so the work is split evenly (the room
-benchmark's best split, measured from 0.46 to 0.54 of the work on this thread)."""
+the grid does and each core merges half the box, but the second core starts its beams
+about 0.03 ms later (the hand-over). On the room benchmark 1.02-1.04 gave 1.77-1.79x
+(medians of five or six processes), 1.0 and 1.08 about 2 % less."""
 
 
 @dataclass(frozen=True)
@@ -392,7 +393,7 @@ _LMIN_ARG = 14  # the kernel's log-odds clamps (lmin, lmax) are arguments 14 and
 @dataclass
 class _Handover:
     """What the two threads of a batch share: the merge's ``box`` (found by the second core
-    when the plan has none, before its beams) and, for summed increments, the ``barrier``
+    when the plan has none, after its beams) and, for summed increments, the ``barrier``
     both pass once their beams are done, before each merges half the box (aborted when
     this thread's part fails: then nothing is merged)."""
 
@@ -433,12 +434,12 @@ def _second_core(
     merge: Merge,
     clamps: tuple,
 ) -> int:
-    """The pool thread's side of a batch: the merge box if the plan has none, its beams into
-    the private arrays, then for summed increments (once both parts are done) its half of
+    """The pool thread's side of a batch: its beams into the private arrays, the merge box
+    if the plan has none, then for summed increments (once both parts are done) its half of
     the merge."""
-    if hand.box is None:
-        hand.box = _box(beams, g, split)
     total = _compose_part(args, priv, pobs, g)
+    if hand.box is None:  # after the beams: they start sooner, and only the merge needs it
+        hand.box = _box(beams, g, split)
     if merge == "increments":
         try:
             hand.barrier.wait()

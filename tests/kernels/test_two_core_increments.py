@@ -145,12 +145,12 @@ def test_with_clamps_binding_the_difference_is_the_clamps_only():
     assert (two.log_odds >= lmin).all() and (two.log_odds <= lmax).all()
 
 
-def test_plan_splits_increments_evenly_and_auto_runs_them():
+def test_plan_splits_increments_by_their_cost_and_auto_runs_them():
     geometry = GridGeometry(0.1, 250, 200)
     large = scans(geometry, 40, seed=5, range_m=5.0)
     plan = plan_threads(geometry, large, "bayes", 2, "increments")
     first, second = plan.cost
-    assert plan.box is None and abs(first - second) < 0.01 * (first + second)
+    assert plan.box is None and abs(first - bu.INCREMENT_COST * second) < 0.01 * (first + second)
     composed = plan_threads(geometry, large, "bayes", 2, "composed")
     assert composed.split > plan.split  # composed cells cost more: fewer beams for it
     # auto splits it (a second CPU permitting); 40 scans from one spot each clamp cells
