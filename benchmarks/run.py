@@ -19,6 +19,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 BENCHMARKS = [
     "bench_kernels",
+    "bench_bresenham",
     "bench_octomap",
     "bench_ir_decoder",
     "bench_odometry",
