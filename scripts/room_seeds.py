@@ -3,7 +3,10 @@ cells, cross-entropy, and the wall recall (truth-occupied observed cells decided
 
 Each seed draws other sensor noise and another wheel scale error (the odometry's drift), so
 the spread shows how much of a single run's figure is the draw. Run:
-``.venv/bin/python scripts/room_seeds.py [PIPELINE] [N_SEEDS]`` (default ``room``, 10).
+``.venv/bin/python scripts/room_seeds.py [PIPELINE] [N_SEEDS] [--true-pose]`` (default
+``room``, 10). ``--true-pose`` registers every view at the simulated true pose instead of
+dead reckoning (the pipeline's ``odometry`` sensor replaced by ``true_pose``, as
+``room_true_pose.yaml`` does): what the inverse model gives without the drift.
 """
 
 from __future__ import annotations
@@ -27,10 +30,21 @@ from framework.runner import Runner  # noqa: E402
 from framework.sim.ground_truth import ground_truth_raster  # noqa: E402
 
 
-def one_seed(source: Path, seed: int, plugins) -> tuple[float, float, float]:
+def at_true_pose(data: dict) -> None:
+    """Replace the pipeline's odometry sensors by ``true_pose`` ones of the same name."""
+    for i, sensor in enumerate(data["sensors"]):
+        if sensor["kind"] == "odometry":
+            data["sensors"][i] = {"name": sensor["name"], "kind": "true_pose", "period_s": 0.02}
+
+
+def one_seed(
+    source: Path, seed: int, plugins, true_pose: bool = False
+) -> tuple[float, float, float]:
     """``(accuracy, cross-entropy, wall recall)`` of the pipeline at ``source`` with ``seed``."""
     data = yaml.safe_load(source.read_text())
     data["run"]["seed"] = seed
+    if true_pose:
+        at_true_pose(data)
     data["world"] = str(source.parent / data["world"])
     with tempfile.TemporaryDirectory(prefix="gridfuse-seeds-") as tmp:
         path = Path(tmp) / source.name
@@ -46,21 +60,25 @@ def one_seed(source: Path, seed: int, plugins) -> tuple[float, float, float]:
 
 
 def main() -> None:
-    name = sys.argv[1] if len(sys.argv) > 1 else "room"
-    n = int(sys.argv[2]) if len(sys.argv) > 2 else 10
+    args = [a for a in sys.argv[1:] if a != "--true-pose"]
+    true_pose = len(args) < len(sys.argv) - 1
+    name = args[0] if args else "room"
+    n = int(args[1]) if len(args) > 1 else 10
     source = ROOT / "pipelines" / f"{name}.yaml"
     plugins = load_plugins()
     rows = []
-    print(f"{name}: seed, accuracy (observed), cross-entropy (observed), wall recall")
+    where = " at the true pose" if true_pose else ""
+    print(f"{name}{where}: seed, accuracy (observed), cross-entropy (observed), wall recall")
     for seed in range(n):
-        rows.append(one_seed(source, seed, plugins))
+        rows.append(one_seed(source, seed, plugins, true_pose))
         acc, ce, walls = rows[-1]
         print(f"  {seed:3d}  {acc:.4f}  {ce:.4f}  {100 * walls:5.1f} %", flush=True)
     acc, _, walls = (np.array(c) for c in zip(*rows, strict=True))
     print(
         f"accuracy {acc.min():.3f}-{acc.max():.3f} (median {np.median(acc):.3f}, bar 0.95); "
         f"wall recall {100 * walls.min():.0f}-{100 * walls.max():.0f} % "
-        f"({int((walls >= 0.8).sum())} of {n} seeds at 80 % or more)"
+        f"({int((walls >= 0.8).sum())} of {n} seeds at 80 % or more; "
+        f"{int(((acc >= 0.95) & (walls >= 0.8)).sum())} of {n} meet both bars)"
     )
 
 

@@ -14,7 +14,7 @@ from framework.blackboard import DropCounter
 from framework.geometry import Pose2D
 from framework.grid import OccupancyGrid
 from framework.observations import RangeObservation
-from framework.sensor_models import RangeSensorModel
+from framework.sensor_models import SURFACE_RENORMALISATION, RangeSensorModel
 
 
 class FusionConfig(BaseModel):
@@ -26,6 +26,20 @@ class FusionConfig(BaseModel):
     )
     rule: Literal["bayes", "thesis"] = Field(
         "bayes", description="Update rule: binary Bayes in log-odds (3.19) or Appendix C."
+    )
+    inverse_model: Literal["thesis", "surface"] = Field(
+        "thesis",
+        description="The windows fused: the sensor model's whole window (Appendix A's "
+        "occupancy transform, evidence behind the reading too) or 'surface' "
+        "(framework.sensor_models.surface_windows: cut after the reading's bin, which "
+        "starts at the reading; no evidence behind the surface).",
+    )
+    surface_renormalisation: float = Field(
+        SURFACE_RENORMALISATION,
+        ge=0,
+        le=1,
+        description="With inverse_model 'surface': the kept masses are divided by the kept "
+        "mass to this power (0: cut only, 1: renormalised to sum 1).",
     )
     free_probability: float | None = Field(
         None,

@@ -25,6 +25,7 @@ from framework.sim.world import WorldConfig
 from tests.conftest import PIPELINES
 
 ROOM = PIPELINES / "room.yaml"
+ROOM_SURFACE = PIPELINES / "room_surface.yaml"
 ROOM_POOL = PIPELINES / "room_opinion_pool.yaml"
 WIDE_CLAMP = [1e-300, 1.0 - 1e-15]  # log-odds -690.8 / +34.5: never reached in these runs
 
@@ -172,3 +173,29 @@ def test_every_box_and_the_table_is_found_within_0_2_m(default_room):
         assert dist[k] <= 0.2
         # the object is the box, not a wall it merged with
         assert max(objects[k].size_m) < max(box.size_m) + 0.5
+
+
+def test_surface_windows_at_the_true_pose_meet_both_map_bars_and_the_thesis_ones_do_not(
+    tmp_path, plugins
+):
+    # issue 5's bars (accuracy >= 0.95 of decided observed cells, >= 80 % of the reached wall
+    # cells decided occupied) with the drift taken away: the surface windows meet both,
+    # Appendix A's whole windows miss the accuracy (the band behind every wall)
+    from framework.map_quality import wall_cells_reached
+    from framework.sim.ground_truth import ground_truth_raster
+
+    true_pose = {"name": "odo", "kind": "true_pose", "period_s": 0.02}
+    figures = {}
+    for name, base in (("surface", ROOM_SURFACE), ("thesis", ROOM)):
+        path = _variant(tmp_path, base, f"tp_{name}", sensors__2=true_pose)
+        asm = _run(path, plugins).asm
+        grid = asm.fusion.global_map
+        labels = asm.decision.decide(grid)
+        quality = assembly_map_quality(asm, labels)
+        walls = wall_cells_reached(
+            labels, ground_truth_raster(asm.world, asm.geometry), grid.observed
+        )
+        figures[name] = (quality.accuracy_observed, walls.fraction)
+    accuracy, walls = figures["surface"]
+    assert accuracy >= 0.95 and walls >= 0.80, figures
+    assert figures["thesis"][0] < 0.95, figures

@@ -153,3 +153,50 @@ def test_segmented_table_path_equals_the_per_segment_path_exactly():
             np.testing.assert_array_equal(getattr(fast, field), getattr(slow, field))
         near = r[(r > 0.5) & (r <= model.upper_m[0])]  # segment 0 only
         assert model.windows(near).masses.shape[1] == len(model.models[0].bins_for(0.7)[1])
+
+
+# -- surface windows (fusion.inverse_model: surface) ---------------------------------------
+
+
+def _windows(ranges, model=None):
+    model = model or HistogramRangeModel([0.1, 0.2, 0.4, 0.2, 0.1], 0.1)
+    return model.windows(np.asarray(ranges, dtype=np.float64))
+
+
+def test_surface_windows_end_with_the_readings_bin_which_starts_at_the_reading():
+    from framework.sensor_models import surface_windows
+
+    win = _windows([1.0, 2.03])
+    cut = surface_windows(win, np.array([1.0, 2.03]), renormalisation=0.0)
+    np.testing.assert_array_equal(cut.n_bins, [3, 3])  # bins 0-2 of 5: up to the reading's
+    # the reading's bin (index 2) now starts at the reading: the window moved half a bin
+    np.testing.assert_allclose(cut.window_start_m + 2 * 0.1, [1.0, 2.03])
+    np.testing.assert_allclose(cut.masses[:, :3], [[0.1, 0.2, 0.4]] * 2)
+    assert not cut.masses[:, 3:].any()
+    assert win.masses[0, 3] == 0.2  # the model's own windows are left alone
+
+
+def test_surface_windows_renormalise_by_the_kept_mass_to_the_power():
+    from framework.sensor_models import surface_windows
+
+    win = _windows([1.5])
+    kept = 0.7  # 0.1 + 0.2 + 0.4
+    full = surface_windows(win, np.array([1.5]), renormalisation=1.0)
+    assert full.masses[0].sum() == pytest.approx(1.0)
+    half = surface_windows(win, np.array([1.5]), renormalisation=0.5)
+    np.testing.assert_allclose(half.masses[0, :3], np.array([0.1, 0.2, 0.4]) / kept**0.5)
+    with pytest.raises(ValueError, match="renormalisation"):
+        surface_windows(win, np.array([1.5]), renormalisation=1.5)
+
+
+def test_surface_windows_keep_the_nearest_bin_of_a_reading_outside_its_window():
+    from framework.sensor_models import BeamWindows, surface_windows
+
+    win = BeamWindows(np.array([1.0, 1.0]), np.array([[0.5, 0.5], [0.5, 0.5]]),
+                      np.array([2, 2], np.int32), 0.1)  # fmt: skip
+    cut = surface_windows(win, np.array([1.5, 0.9]), renormalisation=0.0)
+    np.testing.assert_array_equal(cut.n_bins, [2, 1])
+    np.testing.assert_allclose(cut.window_start_m, [1.4, 0.9])  # that bin starts at it
+    # a window near the sensor never starts behind it
+    near = surface_windows(_windows([0.1]), np.array([0.1]))
+    assert (near.window_start_m >= 0).all()
