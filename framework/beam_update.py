@@ -436,14 +436,19 @@ def _second_core(
 ) -> int:
     """The pool thread's side of a batch: its beams into the private arrays, the merge box
     if the plan has none, then for summed increments (once both parts are done) its half of
-    the merge."""
-    total = _compose_part(args, priv, pobs, g)
-    if hand.box is None:  # after the beams: they start sooner, and only the merge needs it
-        hand.box = _box(beams, g, split)
+    the merge. If its part fails, the barrier is broken, so that the first thread does not
+    wait for it (and merges nothing)."""
+    try:
+        total = _compose_part(args, priv, pobs, g)
+        if hand.box is None:  # after the beams: they start sooner, and only the merge needs it
+            hand.box = _box(beams, g, split)
+    except BaseException:
+        hand.barrier.abort()
+        raise
     if merge == "increments":
         try:
             hand.barrier.wait()
-        except threading.BrokenBarrierError:  # this thread's part failed: merge nothing
+        except threading.BrokenBarrierError:  # the first thread's part failed: merge nothing
             return total
         _merge_increments(args[0], args[1], priv, pobs, _halves(hand.box)[1], clamps)
     return total
@@ -476,19 +481,21 @@ def _apply_two_cores(
         fs, ks = _scratch(beams.masses.shape[1], beams.bin_width_m / g.resolution_m, g.width,
                           g.height)  # fmt: skip
         total = int(_k.apply_beams_kernel(*_beam_slice(args, 0, plan.split), fs, ks))
+        if merge == "increments":
+            hand.barrier.wait()  # broken if the second core's part failed
+            assert hand.box is not None
+            _merge_increments(lo, obs, priv, pobs, _halves(hand.box)[0], clamps)
     except BaseException:
+        # this part failed or was interrupted (at the barrier too): release the second core,
+        # raise its own error if it had one; the private arrays stay dirty, built anew
         hand.barrier.abort()
         far.result()
         raise
+    total_far = far.result()
+    assert hand.box is not None
     if merge == "increments":
-        hand.barrier.wait()
-        assert hand.box is not None
-        _merge_increments(lo, obs, priv, pobs, _halves(hand.box)[0], clamps)
-        total_far = far.result()
         _PRIVATE.inc_dirty = False
     else:
-        total_far = far.result()
-        assert hand.box is not None
         _k.merge_composed(lo, obs, priv, *hand.box)
         _PRIVATE.dirty = False
     return total + total_far

@@ -68,41 +68,8 @@ class BeamWindows:
 
 
 SURFACE_RENORMALISATION = 0.4
-"""Default exponent of :func:`surface_windows` (chosen on the room experiment registered at
-the true pose, seeds 0-2; seeds 3-9 held out, see the README)."""
-
-
-def surface_windows(
-    windows: BeamWindows, ranges_m: np.ndarray, renormalisation: float = SURFACE_RENORMALISATION
-) -> BeamWindows:
-    """The windows cut at the surface: each ends with the bin holding its reading, that bin
-    starts at the reading (the window shifts by less than a bin), and the kept masses are
-    divided by ``S ** renormalisation``, ``S`` the mass kept (``0``: cut only, ``1``: the
-    kept window renormalised to sum 1).
-
-    Why: the occupancy transform of Appendix A (``p_c = 0.5 m_c + 0.5 cum_c``) gives the
-    cells behind a reading ``p > 0.5``, so every reading adds occupied evidence behind a
-    wall, and a 0.1 m wall grows a band of occupied cells on its far side. A window centred
-    on the reading also puts its middle bin's centre on the measured surface itself, which
-    for the centre-point method (3.4.5) lands on the free side of a wall face half of the
-    time. Cut, a reading is evidence of free space up to its surface and of the surface in
-    the cell beyond it, on the obstacle's side, and of nothing behind. But cut alone, a wide
-    window (the IR's 3-4.8 m segments) leaves its reading's cell ``p < 0.5``: it was the
-    mass behind that marked the wall; the renormalisation gives some of it back to the kept
-    bins. A reading outside its window keeps the bin nearest to it. Readings in metres, one
-    per window; the masses returned are a new array."""
-    if not 0.0 <= renormalisation <= 1.0:
-        raise ValueError(f"renormalisation must lie in [0, 1], got {renormalisation}")
-    r = np.asarray(ranges_m, dtype=np.float64).reshape(-1)
-    q = windows.bin_width_m
-    k = np.floor((r - windows.window_start_m) / q + 1e-9).astype(np.int64)
-    k = np.clip(k, 0, windows.n_bins.astype(np.int64) - 1)
-    n = (k + 1).astype(np.int32)
-    kept = np.arange(windows.masses.shape[1])[None, :] < n[:, None]
-    masses = np.where(kept, windows.masses, 0.0)
-    total = masses.sum(axis=1, keepdims=True)
-    masses /= np.where(total > 0.0, total, 1.0) ** renormalisation
-    return BeamWindows(np.maximum(r - k * q, 0.0), masses, n, q)
+"""Default exponent of :meth:`RangeSensorModel.surface_windows` (chosen on the room
+experiment registered at the true pose, seeds 0-2; seeds 3-9 held out, see the README)."""
 
 
 class RangeSensorModel(ABC):
@@ -129,6 +96,50 @@ class RangeSensorModel(ABC):
             return None
         add_m, sub_m, masses = fixed
         return ranges_m + add_m - sub_m, masses
+
+    def surface_windows(
+        self, ranges_m: np.ndarray, renormalisation: float = SURFACE_RENORMALISATION
+    ) -> BeamWindows:
+        """:meth:`windows` cut at the surface (``fusion.inverse_model: surface``): each ends
+        with the bin holding its reading, the window moves forward half a bin (so that bin
+        starts where its centre was: at the reading, or at the reading plus the model's
+        bias), and the kept masses are divided by ``S ** renormalisation``, ``S`` the mass
+        kept (``0``: cut only, ``1``: the kept window renormalised to sum 1).
+
+        Why: the occupancy transform of Appendix A (``p_c = 0.5 m_c + 0.5 cum_c``) gives
+        the cells behind a reading ``p > 0.5``, so every reading adds occupied evidence
+        behind a wall, and a 0.1 m wall grows a band of occupied cells on its far side. A
+        window centred on the reading also puts its middle bin's centre on the measured
+        surface itself, which for the centre-point method (3.4.5) lands on the free side of
+        a wall face half of the time. Cut, a reading is evidence of free space up to its
+        surface and of the surface in the cell beyond it, on the obstacle's side, and of
+        nothing behind. But cut alone, a wide window (the IR's 3-4.8 m segments) leaves its
+        reading's cell ``p < 0.5``: it was the mass behind that marked the wall; the
+        renormalisation gives some of it back to the kept bins.
+
+        A window clipped at the sensor (a reading nearer than half a window) is located in
+        the model's own window (:meth:`bins_for`), so its reading's bin is the one kept
+        last; a reading outside its window keeps the bin nearest to it."""
+        if not 0.0 <= renormalisation <= 1.0:
+            raise ValueError(f"renormalisation must lie in [0, 1], got {renormalisation}")
+        r = np.asarray(ranges_m, dtype=np.float64).reshape(-1)
+        win = self.windows(r)
+        q = win.bin_width_m
+        start = win.window_start_m.copy()  # of bin 0 of the model's window, before any clip
+        skip = np.zeros(len(r), np.int64)  # bins the clip at the sensor dropped
+        for i in np.flatnonzero(win.window_start_m <= 0.0):
+            s0, m0 = self.bins_for(float(r[i]))
+            if s0 < 0.0:
+                start[i] = s0
+                skip[i] = min(int(math.floor(-s0 / q + 1e-9)), len(m0) - 1)
+        k = np.floor((r - start) / q + 1e-9).astype(np.int64) - skip
+        k = np.clip(k, 0, win.n_bins.astype(np.int64) - 1)
+        n = (k + 1).astype(np.int32)
+        kept = np.arange(win.masses.shape[1])[None, :] < n[:, None]
+        masses = np.where(kept, win.masses, 0.0)
+        total = masses.sum(axis=1, keepdims=True)
+        masses /= np.where(total > 0.0, total, 1.0) ** renormalisation
+        return BeamWindows(np.maximum(start + (skip + 0.5) * q, 0.0), masses, n, q)
 
     def windows(self, ranges_m: np.ndarray) -> BeamWindows:
         """Windows for a batch of readings (metres), zero-padded to the widest window.

@@ -1,5 +1,5 @@
 # The room experiment of room.yaml with the windows cut at the surface (fusion.inverse_model:
-# surface, framework.sensor_models.surface_windows): no occupied evidence behind a reading,
+# surface, RangeSensorModel.surface_windows): no occupied evidence behind a reading,
 # the reading's bin on the obstacle's side of the measured surface. Everything else is
 # room.yaml's (same seed, same raw data), so `gridfuse compare pipelines/room.yaml
 # pipelines/room_surface.yaml` shows the trade: higher accuracy and lower cross-entropy,

@@ -31,7 +31,7 @@ class FusionConfig(BaseModel):
         "thesis",
         description="The windows fused: the sensor model's whole window (Appendix A's "
         "occupancy transform, evidence behind the reading too) or 'surface' "
-        "(framework.sensor_models.surface_windows: cut after the reading's bin, which "
+        "(RangeSensorModel.surface_windows: cut after the reading's bin, which "
         "starts at the reading; no evidence behind the surface).",
     )
     surface_renormalisation: float = Field(
@@ -39,7 +39,8 @@ class FusionConfig(BaseModel):
         ge=0,
         le=1,
         description="With inverse_model 'surface': the kept masses are divided by the kept "
-        "mass to this power (0: cut only, 1: renormalised to sum 1).",
+        "mass to this power (0: cut only, 1: renormalised to sum 1). The bayes rule only: "
+        "the thesis rule normalises the posterior, so a scale of the masses cancels.",
     )
     free_probability: float | None = Field(
         None,
@@ -61,8 +62,10 @@ class FusionConfig(BaseModel):
         "composed",
         description="How the second core's part reaches the grid (framework.beam_update."
         "apply_beams): composed per-cell clamp maps (every clamp in order, as one core) or "
-        "summed increments added and clamped once (faster, nearer twice one core; differs "
-        "from one core where a clamp binds in the second part).",
+        "summed increments added and clamped once (faster, nearer twice one core; equal to "
+        "one core while no clamp binds, but where the second part drives a cell into a clamp "
+        "and back the overshoot stays: a cell at the free clamp that a view then hits often "
+        "can end occupied on one core and still free here, or the other way round).",
     )
 
     @model_validator(mode="after")

@@ -14,7 +14,7 @@ from framework.fusion.base import FusionConfig, FusionStep, FusionStrategy
 from framework.geometry import Pose2D
 from framework.grid import OccupancyGrid
 from framework.observations import RangeObservation
-from framework.sensor_models import RangeSensorModel, surface_windows
+from framework.sensor_models import RangeSensorModel
 
 
 class GlobalGridConfig(FusionConfig):
@@ -50,9 +50,10 @@ def update_with_view(
     origins, angles = register_view(obs, pose)
     if not valid.any():
         return FusionStep(0, 0, origins, angles)
-    win = model.windows(ranges[valid])
     if config.inverse_model == "surface":
-        win = surface_windows(win, ranges[valid], config.surface_renormalisation)
+        win = model.surface_windows(ranges[valid], config.surface_renormalisation)
+    else:
+        win = model.windows(ranges[valid])
     batch = BeamBatch(
         origins_m=origins[valid],
         angles_rad=angles[valid],

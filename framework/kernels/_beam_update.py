@@ -552,21 +552,20 @@ def merge_composed(log_odds, observed, cm, r0, r1, c0, c1):
 @njit(cache=True, nogil=True, error_model="numpy")
 def merge_increments(lo, obs, inc, touched, width, r0, r1, c0, c1, lmin, lmax):
     """Add the second core's summed increments to the grid over rows ``r0:r1``, columns
-    ``c0:c1``, clamped once to ``[lmin, lmax]`` (float32); mark the cells it updated
-    (``touched``) observed; reset ``inc``/``touched`` for the next batch. Flat arrays
-    (``observed`` and ``touched`` as uint8). A cell the second core did not update has
-    ``inc == 0`` and keeps its log-odds bit for bit: every update leaves a cell within the
-    clamps, so clamping it again changes nothing (``-0.0`` may become ``+0.0``). No select,
-    so each row's loops vectorise (with one a merge took three times as long)."""
+    ``c0:c1``, clamped once to ``[lmin, lmax]`` (float32), where it updated a cell
+    (``touched``; the other cells keep their bits, even outside the clamps); mark those
+    cells observed; reset ``inc``/``touched`` for the next batch. Flat arrays (``observed``
+    and ``touched`` as uint8), worked through row views: indexing the whole arrays at a
+    computed offset kept numba's negative-index fix-up in the loops, which then did not
+    vectorise (four times slower)."""
     for iy in range(r0, r1):
         a, b = iy * width + c0, iy * width + c1
-        # row views: indexing the whole array at a computed offset kept numba's negative-
-        # index fix-up in the loop, which then did not vectorise (five times slower)
         row_lo, row_inc, row_obs, row_t = lo[a:b], inc[a:b], obs[a:b], touched[a:b]
         for i in range(b - a):
             x = row_lo[i] + row_inc[i]
             x = lmin if x < lmin else x
-            row_lo[i] = lmax if x > lmax else x
+            x = lmax if x > lmax else x
+            row_lo[i] = x if row_t[i] != 0 else row_lo[i]
         for i in range(b - a):
             row_obs[i] |= row_t[i]
         row_inc[:] = 0.0
@@ -611,12 +610,14 @@ def split_by_cost(window_start, n_bins, bin_width, res, fixed, per_cell, share):
 
 @njit(cache=True, nogil=True, fastmath=True)
 def reach_extent(origins, window_start, n_bins, bin_width, b0):
-    """``(x_min, x_max, y_min, y_max, reach)`` of beams ``b0:``: their origins' extent and
-    their longest reach to a window's end (metres); the inputs are finite (checked by
-    ``BeamBatch``), so fastmath's min/max are exact and vectorise."""
-    x_min = y_min = np.inf
-    x_max = y_max = reach = -np.inf
-    for b in range(b0, window_start.shape[0]):
+    """``(x_min, x_max, y_min, y_max, reach)`` of beams ``b0:`` (at least one): their
+    origins' extent and their longest reach to a window's end (metres). The inputs are
+    finite (checked by ``BeamBatch``), so fastmath's min/max vectorise and are exact; the
+    reach may differ by an ulp (a fused multiply-add), which the box's cell of slack holds."""
+    x_min = x_max = origins[b0, 0]
+    y_min = y_max = origins[b0, 1]
+    reach = window_start[b0] + n_bins[b0] * bin_width
+    for b in range(b0 + 1, window_start.shape[0]):
         x_min = min(x_min, origins[b, 0])
         x_max = max(x_max, origins[b, 0])
         y_min = min(y_min, origins[b, 1])

@@ -157,46 +157,60 @@ def test_segmented_table_path_equals_the_per_segment_path_exactly():
 
 # -- surface windows (fusion.inverse_model: surface) ---------------------------------------
 
-
-def _windows(ranges, model=None):
-    model = model or HistogramRangeModel([0.1, 0.2, 0.4, 0.2, 0.1], 0.1)
-    return model.windows(np.asarray(ranges, dtype=np.float64))
+FIVE = [0.1, 0.2, 0.4, 0.2, 0.1]
 
 
 def test_surface_windows_end_with_the_readings_bin_which_starts_at_the_reading():
-    from framework.sensor_models import surface_windows
-
-    win = _windows([1.0, 2.03])
-    cut = surface_windows(win, np.array([1.0, 2.03]), renormalisation=0.0)
+    model = HistogramRangeModel(FIVE, 0.1)
+    r = np.array([1.0, 2.03])
+    cut = model.surface_windows(r, renormalisation=0.0)
     np.testing.assert_array_equal(cut.n_bins, [3, 3])  # bins 0-2 of 5: up to the reading's
     # the reading's bin (index 2) now starts at the reading: the window moved half a bin
-    np.testing.assert_allclose(cut.window_start_m + 2 * 0.1, [1.0, 2.03])
-    np.testing.assert_allclose(cut.masses[:, :3], [[0.1, 0.2, 0.4]] * 2)
+    np.testing.assert_allclose(cut.window_start_m + 2 * 0.1, r)
+    np.testing.assert_allclose(cut.masses[:, :3], [FIVE[:3]] * 2)
     assert not cut.masses[:, 3:].any()
-    assert win.masses[0, 3] == 0.2  # the model's own windows are left alone
+    assert model.windows(r).n_bins.tolist() == [5, 5]  # the model's own windows: whole
 
 
 def test_surface_windows_renormalise_by_the_kept_mass_to_the_power():
-    from framework.sensor_models import surface_windows
-
-    win = _windows([1.5])
+    model = HistogramRangeModel(FIVE, 0.1)
     kept = 0.7  # 0.1 + 0.2 + 0.4
-    full = surface_windows(win, np.array([1.5]), renormalisation=1.0)
+    full = model.surface_windows(np.array([1.5]), renormalisation=1.0)
     assert full.masses[0].sum() == pytest.approx(1.0)
-    half = surface_windows(win, np.array([1.5]), renormalisation=0.5)
-    np.testing.assert_allclose(half.masses[0, :3], np.array([0.1, 0.2, 0.4]) / kept**0.5)
+    half = model.surface_windows(np.array([1.5]), renormalisation=0.5)
+    np.testing.assert_allclose(half.masses[0, :3], np.array(FIVE[:3]) / kept**0.5)
     with pytest.raises(ValueError, match="renormalisation"):
-        surface_windows(win, np.array([1.5]), renormalisation=1.5)
+        model.surface_windows(np.array([1.5]), renormalisation=1.5)
+
+
+def test_surface_windows_near_the_sensor_keep_the_readings_own_bin():
+    # a reading nearer than half a window: the model clips the window at the sensor; the
+    # cut must still end with the bin centred on the reading (0.4), whatever was dropped
+    model = HistogramRangeModel(FIVE, 0.1)
+    for r, kept in ((0.19, [0.1, 0.2, 0.4]), (0.12, [0.2, 0.4]), (0.04, [0.4]), (0.5, FIVE[:3])):
+        cut = model.surface_windows(np.array([r]), renormalisation=0.0)
+        n = int(cut.n_bins[0])
+        masses = (
+            cut.masses[0, :n]
+            * model.windows(np.array([r])).masses[0, :n].sum()
+            / (cut.masses[0, :n].sum())
+        )  # the clip renormalised the window's masses: compare their proportions
+        np.testing.assert_allclose(masses / masses[-1], np.array(kept) / kept[-1], err_msg=r)
+        assert cut.window_start_m[0] >= 0.0
+
+
+def test_surface_windows_keep_the_models_bias():
+    # a model whose window is centred on the reading plus a bias: the reading's bin starts
+    # at the corrected reading, not at the raw one
+    for bias in (-0.04, 0.0, 0.04):
+        model = HistogramRangeModel(FIVE, 0.1, bias_m=bias)
+        cut = model.surface_windows(np.array([1.0]), renormalisation=0.0)
+        assert cut.n_bins[0] == 3
+        assert cut.window_start_m[0] + 2 * 0.1 == pytest.approx(1.0 + bias)
 
 
 def test_surface_windows_keep_the_nearest_bin_of_a_reading_outside_its_window():
-    from framework.sensor_models import BeamWindows, surface_windows
-
-    win = BeamWindows(np.array([1.0, 1.0]), np.array([[0.5, 0.5], [0.5, 0.5]]),
-                      np.array([2, 2], np.int32), 0.1)  # fmt: skip
-    cut = surface_windows(win, np.array([1.5, 0.9]), renormalisation=0.0)
-    np.testing.assert_array_equal(cut.n_bins, [2, 1])
-    np.testing.assert_allclose(cut.window_start_m, [1.4, 0.9])  # that bin starts at it
-    # a window near the sensor never starts behind it
-    near = surface_windows(_windows([0.1]), np.array([0.1]))
-    assert (near.window_start_m >= 0).all()
+    # biases of three bins put the reading before or behind its whole window
+    before = HistogramRangeModel([0.5, 0.5], 0.1, bias_m=0.3).surface_windows(np.array([1.0]))
+    behind = HistogramRangeModel([0.5, 0.5], 0.1, bias_m=-0.3).surface_windows(np.array([1.0]))
+    assert before.n_bins[0] == 1 and behind.n_bins[0] == 2

@@ -127,22 +127,35 @@ def test_the_merge_adds_and_clamps_touched_cells_and_leaves_the_rest_bit_for_bit
     np.testing.assert_array_equal(touched[~inner], touched0[~inner])
 
 
-def test_with_clamps_binding_the_difference_is_the_clamps_only():
-    # narrow clamps and the batch three times: the grids differ, but only in cells the
-    # second part drove against a clamp; a grid the second part never clamps is equal
+def test_with_clamps_binding_the_second_part_is_added_and_clamped_once():
+    # clamps that bind (P 0.005 / 0.995: log-odds -+5.3): the first part on one core, then
+    # each cell the second part touched gets the sum of that part's increments, clamped
+    # once. The reference sums them on a grid whose clamps never bind; the kernel clips cell
+    # probabilities to the grid's clamps before their logit, and the 9-bin model's smallest
+    # cell probability (0.01) lies inside both, so the increments are the same
     geometry = GridGeometry(0.1, 60, 45)
     batch = scans(geometry, 3, seed=5)
-    grid = start_grid(geometry, 2, 0.2)
-    one, two = grid.copy(), grid.copy()
-    for _ in range(3):
-        apply_beams(one, batch, threads=1)
-        apply_beams(two, batch, threads=2, merge="increments")
-    lmin, lmax = one.clamp_log_odds
-    assert (one.log_odds == lmin).any()
-    np.testing.assert_array_equal(two.observed, one.observed)
-    differ = np.abs(two.log_odds - one.log_odds) > ROUNDING
-    assert differ.any()
-    assert (two.log_odds >= lmin).all() and (two.log_odds <= lmax).all()
+    grid = start_grid(geometry, 2, 0.005)
+    plan = bu.ThreadPlan(2, 540, (0.0, 0.0), None)
+    two = grid.copy()
+    bu._apply_two_cores(_args(two, batch), batch, geometry, plan, "increments")
+    fields = ("origins_m", "angles_rad", "window_start_m", "masses", "n_bins")
+    first = dataclasses.replace(batch, **{f: getattr(batch, f)[:540] for f in fields})
+    second = dataclasses.replace(batch, **{f: getattr(batch, f)[540:] for f in fields})
+    expect = grid.copy()
+    apply_beams(expect, first, threads=1)
+    sums = OccupancyGrid(geometry, clamp_min=UNCLAMPED, clamp_max=1 - UNCLAMPED)
+    apply_beams(sums, second, threads=1)
+    lmin, lmax = grid.clamp_log_odds
+    hit = sums.observed
+    expect.log_odds[hit] = np.clip(expect.log_odds[hit] + sums.log_odds[hit], lmin, lmax)
+    expect.observed |= hit
+    assert (expect.log_odds[hit] == lmin).any()  # the free clamp binds: sums hit it
+    np.testing.assert_array_equal(two.observed, expect.observed)
+    np.testing.assert_allclose(two.log_odds, expect.log_odds, rtol=0, atol=ROUNDING)
+    one = grid.copy()
+    apply_beams(one, batch, threads=1)
+    assert np.abs(two.log_odds - one.log_odds).max() > 20 * ROUNDING  # one core clamps in order
 
 
 def test_plan_splits_increments_by_their_cost_and_auto_runs_them():
@@ -171,6 +184,73 @@ def test_an_interrupted_batch_merges_nothing_and_the_next_one_is_whole(monkeypat
     np.testing.assert_array_equal(grid.observed, before.observed)
     one, two, n1, n2 = run_both(batch, before, "center_point")
     assert_same_updates(one, two, n1, n2)
+
+
+def _run_python(code: str) -> str:
+    """``code`` in a fresh interpreter, with a time limit: a hang fails instead of stopping
+    the suite (the pool's thread would also keep this process from exiting)."""
+    import subprocess
+    import sys
+
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=120)  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    return done.stdout
+
+
+_SETUP = (
+    "import os, signal, threading, time\n"
+    "import framework.beam_update as bu\n"
+    "from framework.grid import GridGeometry, OccupancyGrid\n"
+    "from tests.kernels.test_two_core import scans\n"
+    "g = GridGeometry(0.1, 60, 45)\n"
+    "batch = scans(g, 2, seed=9)\n"
+    "run = lambda: bu.apply_beams(OccupancyGrid(g), batch, threads=2, merge=MERGE)\n"
+    "run()\n"
+    "real = bu._compose_part\n"
+    "main = threading.main_thread\n"
+)
+
+
+@pytest.mark.parametrize("merge", ["increments", "composed"])
+def test_an_interrupt_while_waiting_for_the_second_core_leaves_no_thread_stuck(merge):
+    # Ctrl-C arrives while this thread waits for a slow second part (at the barrier): the
+    # call raises, the second core is released, and the next two-core batch completes
+    out = _run_python(
+        f"MERGE = {merge!r}\n" + _SETUP
+        + "def slow(*a):\n"
+        "    if threading.current_thread() is not main(): time.sleep(0.5)\n"
+        "    return real(*a)\n"
+        "bu._compose_part = slow\n"
+        "threading.Timer(0.2, lambda: os.kill(os.getpid(), signal.SIGINT)).start()\n"
+        "try:\n"
+        "    run()\n"
+        "except KeyboardInterrupt:\n"
+        "    print('interrupted')\n"
+        "bu._compose_part = real\n"
+        "run()\n"
+        "print('next batch done')\n"
+    )  # fmt: skip
+    assert out.split() == ["interrupted", "next", "batch", "done"]
+
+
+@pytest.mark.parametrize("merge", ["increments", "composed"])
+def test_a_failing_second_core_raises_its_error_here_and_leaves_no_thread_stuck(merge):
+    out = _run_python(
+        f"MERGE = {merge!r}\n" + _SETUP
+        + "def failing(*a):\n"
+        "    if threading.current_thread() is not main(): raise MemoryError('second core')\n"
+        "    return real(*a)\n"
+        "bu._compose_part = failing\n"
+        "try:\n"
+        "    run()\n"
+        "except MemoryError as e:\n"
+        "    print('raised', e)\n"
+        "bu._compose_part = real\n"
+        "run()\n"
+        "print('next batch done')\n"
+    )  # fmt: skip
+    assert out.split() == ["raised", "second", "core", "next", "batch", "done"]
 
 
 def test_merge_is_checked_and_the_fusion_config_passes_it(monkeypatch):
