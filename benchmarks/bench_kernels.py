@@ -9,7 +9,10 @@ the median counts (the best is recorded too). Two workloads: one ``apply_beams``
 scan (what a pipeline does, Python overhead included), and the 50 scans as one batch (the
 kernel alone). Cell updates are those ``apply_beams`` reports (free plus window cells).
 Each row carries the 1-minute load average before and after it (the machine is shared), and
-``exhaustive`` rows their ratio to ``center_point`` with the same rule.
+``exhaustive`` rows their ratio to ``center_point`` with the same rule. Every repetition runs
+on newly allocated grids (the earlier ones kept): where a grid lies in memory changed a
+kernel's time by up to 20 % from one allocation to the next, so one grid reused for every
+repetition could make a whole row, or one side of a two-core ratio, slow or fast by luck.
 
 Two cores (``threads=2``, ``bayes`` only), both merges: ``composed`` (the second core
 composes the later part of the batch into per-cell clamp maps, merged after; grids equal to
@@ -39,7 +42,7 @@ BEAMS_PER_SCAN = 360
 RANGE_M = 5.0
 BIN_M = 0.1
 MODEL = np.array([0.01, 0.04, 0.1, 0.2, 0.3, 0.2, 0.1, 0.04, 0.01])
-REPETITIONS = 15
+REPETITIONS = 31
 SEED = 1994
 
 
@@ -82,11 +85,12 @@ def one_batch(scans: list[BeamBatch]) -> BeamBatch:
 def _time(batches: list[BeamBatch], rasterizer: str, rule: str) -> tuple[float, float, float, int]:
     """``(median wall s, best wall s, median CPU s of this thread, cell updates)``: the CPU
     time leaves out the time the thread waited for a core on a shared machine."""
-    grid = OccupancyGrid(GEOMETRY)
-    apply_beams(grid, batches[0], rasterizer=rasterizer, rule=rule)  # compile or load cache
+    apply_beams(OccupancyGrid(GEOMETRY), batches[0], rasterizer=rasterizer, rule=rule)  # compile
     times, cpu, updates = [], [], 0
+    kept = []  # every repetition's grid stays allocated: the next one gets other pages
     for _ in range(REPETITIONS):
-        grid.reset()
+        grid = OccupancyGrid(GEOMETRY)
+        kept.append(grid)
         t0, c0 = time.perf_counter(), time.thread_time()
         updates = 0
         for batch in batches:
@@ -110,9 +114,11 @@ def _time_two_cores(
     wall: dict[int, list[float]] = {1: [], 2: []}
     cpu: dict[int, list[float]] = {1: [], 2: []}
     updates = {1: 0, 2: 0}
+    kept = []  # every repetition's grids stay allocated: the next ones get other pages
     for _ in range(REPETITIONS):
-        for t, grid in grids.items():
-            grid.reset()
+        for t in (1, 2):
+            grid = grids[t] = OccupancyGrid(GEOMETRY)
+            kept.append(grid)
             t0, c0 = time.perf_counter(), time.process_time()
             updates[t] = sum(apply_beams(grid, b, threads=t, **kw) for b in batches)
             wall[t].append(time.perf_counter() - t0)
