@@ -37,7 +37,7 @@ from __future__ import annotations
 import math
 import os
 import threading
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor, wait
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -454,6 +454,21 @@ def _second_core(
     return total
 
 
+def _join(far: Future) -> int:
+    """The second core's result once it has finished, even if this thread is interrupted
+    meanwhile (Ctrl-C): it may still be merging its half into the grid, which must not be
+    written after the call has returned or raised; the interrupt is raised after."""
+    interrupted: BaseException | None = None
+    while not far.done():
+        try:
+            wait([far])
+        except BaseException as e:  # noqa: BLE001 - re-raised below, once the thread is done
+            interrupted = e
+    if interrupted is not None:
+        raise interrupted
+    return int(far.result())
+
+
 def _apply_two_cores(
     args: tuple, beams: BeamBatch, g: GridGeometry, plan: ThreadPlan, merge: Merge = "composed"
 ) -> int:
@@ -489,9 +504,9 @@ def _apply_two_cores(
         # this part failed or was interrupted (at the barrier too): release the second core,
         # raise its own error if it had one; the private arrays stay dirty, built anew
         hand.barrier.abort()
-        far.result()
+        _join(far)
         raise
-    total_far = far.result()
+    total_far = _join(far)
     assert hand.box is not None
     if merge == "increments":
         _PRIVATE.inc_dirty = False

@@ -119,7 +119,11 @@ class RangeSensorModel(ABC):
 
         A window clipped at the sensor (a reading nearer than half a window) is located in
         the model's own window (:meth:`bins_for`), so its reading's bin is the one kept
-        last; a reading outside its window keeps the bin nearest to it."""
+        last; a reading outside its window keeps the bin nearest to it. Limits: the bin kept
+        last is the one holding the raw reading, so a model bias of more than half a bin
+        moves the cut by a bin (the Pentax biases are at most 3 mm); and a window cannot
+        start behind the sensor, so for readings nearer than half a bin (0.05 m at 0.1 m
+        bins) the reading's bin is placed up to half a bin further out."""
         if not 0.0 <= renormalisation <= 1.0:
             raise ValueError(f"renormalisation must lie in [0, 1], got {renormalisation}")
         r = np.asarray(ranges_m, dtype=np.float64).reshape(-1)

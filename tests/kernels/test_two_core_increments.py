@@ -234,6 +234,29 @@ def test_an_interrupt_while_waiting_for_the_second_core_leaves_no_thread_stuck(m
     assert out.split() == ["interrupted", "next", "batch", "done"]
 
 
+def test_an_interrupt_during_the_second_cores_merge_waits_for_it_before_raising():
+    # Ctrl-C while this thread waits for the second core's half of the merge: the call must
+    # not return (or raise) while that thread still writes the grid
+    out = _run_python(
+        "MERGE = 'increments'\n" + _SETUP
+        + "merge = bu._merge_increments\n"
+        "def slow(*a):\n"
+        "    if threading.current_thread() is not main(): time.sleep(0.6)\n"
+        "    return merge(*a)\n"
+        "bu._merge_increments = slow\n"
+        "grid = OccupancyGrid(g)\n"
+        "threading.Timer(0.3, lambda: os.kill(os.getpid(), signal.SIGINT)).start()\n"
+        "try:\n"
+        "    bu.apply_beams(grid, batch, threads=2, merge=MERGE)\n"
+        "except KeyboardInterrupt:\n"
+        "    print('interrupted')\n"
+        "lo, obs = grid.log_odds.copy(), grid.observed.copy()\n"
+        "time.sleep(1.0)\n"
+        "print((grid.log_odds != lo).sum(), (grid.observed != obs).sum())\n"
+    )  # fmt: skip
+    assert out.split() == ["interrupted", "0", "0"]
+
+
 @pytest.mark.parametrize("merge", ["increments", "composed"])
 def test_a_failing_second_core_raises_its_error_here_and_leaves_no_thread_stuck(merge):
     out = _run_python(
