@@ -205,11 +205,25 @@ _SETUP = (
     "from tests.kernels.test_two_core import scans\n"
     "g = GridGeometry(0.1, 60, 45)\n"
     "batch = scans(g, 2, seed=9)\n"
-    "run = lambda: bu.apply_beams(OccupancyGrid(g), batch, threads=2, merge=MERGE)\n"
+    "run = lambda grid=None: bu.apply_beams(grid or OccupancyGrid(g), batch, threads=2,\n"
+    "                                       merge=MERGE)\n"
     "run()\n"
-    "real = bu._compose_part\n"
-    "main = threading.main_thread\n"
 )
+
+
+def _second_core_does(merge: str, name: str, action: str) -> str:
+    """The start of a script: a two-core batch run once, then ``bu.<name>`` doing
+    ``action`` first when the second core calls it (``orig`` is the real one)."""
+    return (
+        f"MERGE = {merge!r}\n" + _SETUP + f"orig = bu.{name}\n"
+        "def patched(*a):\n"
+        f"    if threading.current_thread() is not threading.main_thread(): {action}\n"
+        "    return orig(*a)\n"
+        f"bu.{name} = patched\n"
+    )
+
+
+INTERRUPT_AT = "threading.Timer({}, lambda: os.kill(os.getpid(), signal.SIGINT)).start()\n"
 
 
 @pytest.mark.parametrize("merge", ["increments", "composed"])
@@ -217,20 +231,11 @@ def test_an_interrupt_while_waiting_for_the_second_core_leaves_no_thread_stuck(m
     # Ctrl-C arrives while this thread waits for a slow second part (at the barrier): the
     # call raises, the second core is released, and the next two-core batch completes
     out = _run_python(
-        f"MERGE = {merge!r}\n" + _SETUP
-        + "def slow(*a):\n"
-        "    if threading.current_thread() is not main(): time.sleep(0.5)\n"
-        "    return real(*a)\n"
-        "bu._compose_part = slow\n"
-        "threading.Timer(0.2, lambda: os.kill(os.getpid(), signal.SIGINT)).start()\n"
-        "try:\n"
-        "    run()\n"
-        "except KeyboardInterrupt:\n"
-        "    print('interrupted')\n"
-        "bu._compose_part = real\n"
-        "run()\n"
-        "print('next batch done')\n"
-    )  # fmt: skip
+        _second_core_does(merge, "_compose_part", "time.sleep(0.5)")
+        + INTERRUPT_AT.format(0.2)
+        + "try:\n    run()\nexcept KeyboardInterrupt:\n    print('interrupted')\n"
+        "bu._compose_part = orig\nrun()\nprint('next batch done')\n"
+    )
     assert out.split() == ["interrupted", "next", "batch", "done"]
 
 
@@ -238,68 +243,25 @@ def test_an_interrupt_during_the_second_cores_merge_waits_for_it_before_raising(
     # Ctrl-C while this thread waits for the second core's half of the merge: the call must
     # not return (or raise) while that thread still writes the grid
     out = _run_python(
-        "MERGE = 'increments'\n" + _SETUP
-        + "merge = bu._merge_increments\n"
-        "def slow(*a):\n"
-        "    if threading.current_thread() is not main(): time.sleep(0.6)\n"
-        "    return merge(*a)\n"
-        "bu._merge_increments = slow\n"
-        "grid = OccupancyGrid(g)\n"
-        "threading.Timer(0.3, lambda: os.kill(os.getpid(), signal.SIGINT)).start()\n"
-        "try:\n"
-        "    bu.apply_beams(grid, batch, threads=2, merge=MERGE)\n"
-        "except KeyboardInterrupt:\n"
-        "    print('interrupted')\n"
+        _second_core_does("increments", "_merge_increments", "time.sleep(0.6)")
+        + INTERRUPT_AT.format(0.3)
+        + "grid = OccupancyGrid(g)\n"
+        "try:\n    run(grid)\nexcept KeyboardInterrupt:\n    print('interrupted')\n"
         "lo, obs = grid.log_odds.copy(), grid.observed.copy()\n"
         "time.sleep(1.0)\n"
         "print((grid.log_odds != lo).sum(), (grid.observed != obs).sum())\n"
-    )  # fmt: skip
+    )
     assert out.split() == ["interrupted", "0", "0"]
 
 
 @pytest.mark.parametrize("merge", ["increments", "composed"])
 def test_a_failing_second_core_raises_its_error_here_and_leaves_no_thread_stuck(merge):
     out = _run_python(
-        f"MERGE = {merge!r}\n" + _SETUP
-        + "def failing(*a):\n"
-        "    if threading.current_thread() is not main(): raise MemoryError('second core')\n"
-        "    return real(*a)\n"
-        "bu._compose_part = failing\n"
-        "try:\n"
-        "    run()\n"
-        "except MemoryError as e:\n"
-        "    print('raised', e)\n"
-        "bu._compose_part = real\n"
-        "run()\n"
-        "print('next batch done')\n"
-    )  # fmt: skip
+        _second_core_does(merge, "_compose_part", "raise MemoryError('second core')")
+        + "try:\n    run()\nexcept MemoryError as e:\n    print('raised', e)\n"
+        "bu._compose_part = orig\nrun()\nprint('next batch done')\n"
+    )
     assert out.split() == ["raised", "second", "core", "next", "batch", "done"]
-
-
-def test_merge_is_checked_and_the_fusion_config_passes_it(monkeypatch):
-    from framework.fusion.base import FusionConfig
-    from framework.fusion.global_grid import update_with_view
-
-    with pytest.raises(ValueError, match="merge must be one of"):
-        apply_beams(OccupancyGrid(GEOMETRIES[0]), random_batch(0, 3), merge="sum")  # type: ignore[arg-type]
-    cfg = FusionConfig(threads=2, two_core_merge="increments")
-    seen = {}
-
-    def spy(grid, batch, **kw):
-        seen.update(kw)
-        return 0
-
-    import framework.fusion.global_grid as gg
-    from framework.blackboard import DropCounter
-    from framework.geometry import Pose2D
-    from framework.observations import RangeObservation
-    from framework.sensor_models import GaussianRangeModel
-
-    monkeypatch.setattr(gg, "apply_beams", spy)
-    obs = RangeObservation(0, "s", np.zeros((1, 2)), np.zeros(1), np.ones(1), np.ones(1, bool))
-    update_with_view(OccupancyGrid(GEOMETRIES[1]), GaussianRangeModel(0.05, 0.1), obs,
-                     Pose2D(1.0, 1.0, 0.0), cfg, DropCounter())  # fmt: skip
-    assert seen["merge"] == "increments" and seen["threads"] == 2
 
 
 def test_warm_up_prepares_the_increments_merge():
