@@ -264,6 +264,32 @@ def test_a_failing_second_core_raises_its_error_here_and_leaves_no_thread_stuck(
     assert out.split() == ["raised", "second", "core", "next", "batch", "done"]
 
 
+def test_merge_is_checked_and_the_fusion_config_passes_it(monkeypatch):
+    from framework.fusion.base import FusionConfig
+    from framework.fusion.global_grid import update_with_view
+
+    with pytest.raises(ValueError, match="merge must be one of"):
+        apply_beams(OccupancyGrid(GEOMETRIES[0]), random_batch(0, 3), merge="sum")  # type: ignore[arg-type]
+    cfg = FusionConfig(threads=2, two_core_merge="increments")
+    seen = {}
+
+    def spy(grid, batch, **kw):
+        seen.update(kw)
+        return 0
+
+    import framework.fusion.global_grid as gg
+    from framework.blackboard import DropCounter
+    from framework.geometry import Pose2D
+    from framework.observations import RangeObservation
+    from framework.sensor_models import GaussianRangeModel
+
+    monkeypatch.setattr(gg, "apply_beams", spy)
+    obs = RangeObservation(0, "s", np.zeros((1, 2)), np.zeros(1), np.ones(1), np.ones(1, bool))
+    update_with_view(OccupancyGrid(GEOMETRIES[1]), GaussianRangeModel(0.05, 0.1), obs,
+                     Pose2D(1.0, 1.0, 0.0), cfg, DropCounter())  # fmt: skip
+    assert seen["merge"] == "increments" and seen["threads"] == 2
+
+
 def test_warm_up_prepares_the_increments_merge():
     import subprocess
     import sys
