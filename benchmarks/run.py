@@ -44,7 +44,7 @@ def machine_info() -> dict:
             if line.startswith("model name"):
                 cpu = line.split(":", 1)[1].strip()
                 break
-    except OSError:
+    except OSError:  # no /proc (not Linux): keep platform's name
         pass
     return {
         "cpu": cpu,

@@ -38,7 +38,7 @@ import math
 import os
 import threading
 from concurrent.futures import Future, ThreadPoolExecutor, wait
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
@@ -394,11 +394,16 @@ _LMIN_ARG = 14  # the kernel's log-odds clamps (lmin, lmax) are arguments 14 and
 class _Handover:
     """What the two threads of a batch share: the merge's ``box`` (found by the second core
     when the plan has none, after its beams) and, for summed increments, the ``barrier``
-    both pass once their beams are done, before each merges half the box (aborted when
-    this thread's part fails: then nothing is merged)."""
+    both pass once their beams are done, before each merges half the box (broken when
+    either thread's part fails: then nothing is merged)."""
 
     box: tuple[int, int, int, int] | None
-    barrier: threading.Barrier = field(default_factory=lambda: threading.Barrier(2))
+    barrier: threading.Barrier | None = None
+
+    def release(self) -> None:
+        """Break the barrier, if there is one: the other thread must not wait for this."""
+        if self.barrier is not None:
+            self.barrier.abort()
 
 
 def _merge_increments(
@@ -431,21 +436,20 @@ def _second_core(
     beams: BeamBatch,
     split: int,
     hand: _Handover,
-    merge: Merge,
     clamps: tuple,
 ) -> int:
     """The pool thread's side of a batch: its beams into the private arrays, the merge box
-    if the plan has none, then for summed increments (once both parts are done) its half of
-    the merge. If its part fails, the barrier is broken, so that the first thread does not
-    wait for it (and merges nothing)."""
+    if the plan has none, then for summed increments (the handover has a barrier only then;
+    once both parts are done) its half of the merge. If its part fails, the barrier is
+    broken, so that the first thread does not wait for it (and merges nothing)."""
     try:
         total = _compose_part(args, priv, pobs, g)
         if hand.box is None:  # after the beams: they start sooner, and only the merge needs it
             hand.box = _box(beams, g, split)
     except BaseException:
-        hand.barrier.abort()
+        hand.release()
         raise
-    if merge == "increments":
+    if hand.barrier is not None:
         try:
             hand.barrier.wait()
         except threading.BrokenBarrierError:  # the first thread's part failed: merge nothing
@@ -489,21 +493,20 @@ def _apply_two_cores(
         priv, pobs = _increment_grids(lo.shape)
         _PRIVATE.inc_dirty = True
         far_args = far_args[:_LMIN_ARG] + (-math.inf, math.inf) + far_args[_LMIN_ARG + 2 :]
-    hand = _Handover(plan.box)
-    far = _pool().submit(_second_core, far_args, priv, pobs, g, beams, plan.split, hand, merge,
-                         clamps)  # fmt: skip
+    hand = _Handover(plan.box, threading.Barrier(2) if merge == "increments" else None)
+    far = _pool().submit(_second_core, far_args, priv, pobs, g, beams, plan.split, hand, clamps)
     try:
         fs, ks = _scratch(beams.masses.shape[1], beams.bin_width_m / g.resolution_m, g.width,
                           g.height)  # fmt: skip
         total = int(_k.apply_beams_kernel(*_beam_slice(args, 0, plan.split), fs, ks))
-        if merge == "increments":
+        if hand.barrier is not None:
             hand.barrier.wait()  # broken if the second core's part failed
             assert hand.box is not None
             _merge_increments(lo, obs, priv, pobs, _halves(hand.box)[0], clamps)
     except BaseException:
         # this part failed or was interrupted (at the barrier too): release the second core,
         # raise its own error if it had one; the private arrays stay dirty, built anew
-        hand.barrier.abort()
+        hand.release()
         _join(far)
         raise
     total_far = _join(far)

@@ -135,7 +135,7 @@ class RangeSensorModel(ABC):
             s0, m0 = self.bins_for(float(r[i]))
             if s0 < 0.0:
                 start[i] = s0
-                skip[i] = min(int(math.floor(-s0 / q + 1e-9)), len(m0) - 1)
+                skip[i] = _bins_behind_sensor(s0, len(m0), q)
         k = np.floor((r - start) / q + 1e-9).astype(np.int64) - skip
         k = np.clip(k, 0, win.n_bins.astype(np.int64) - 1)
         n = (k + 1).astype(np.int32)
@@ -181,11 +181,17 @@ def _stack(rows: list[tuple[float, np.ndarray]], q: float) -> BeamWindows:
     return BeamWindows(starts, masses, n_bins, q)
 
 
+def _bins_behind_sensor(start: float, n_bins: int, q: float) -> int:
+    """How many bins of a window starting at ``start < 0`` lie wholly behind the sensor (at
+    most all but the last)."""
+    return min(int(math.floor(-start / q + 1e-9)), n_bins - 1)
+
+
 def _clip_at_sensor(start: float, masses: np.ndarray, q: float) -> tuple[float, np.ndarray]:
     """Drop bins lying wholly behind the sensor (start < 0) and renormalise what is left."""
     if start >= 0.0:
         return start, masses
-    skip = min(int(math.floor(-start / q + 1e-9)), len(masses) - 1)
+    skip = _bins_behind_sensor(start, len(masses), q)
     kept = masses[skip:]
     total = kept.sum()
     kept = kept / total if total > 0 else np.full(len(kept), 1.0 / len(kept))
