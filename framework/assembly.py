@@ -84,7 +84,17 @@ def assemble(
         return OccupancyGrid(geometry, g.prior, g.clamp[0], g.clamp[1])
 
     fusion_cls = registry.fusion.get(config.fusion.kind)  # type: ignore[attr-defined]
-    fusion = fusion_cls(config.fusion, make_grid, models, drops)
+    if config.fusion.wheel_scale is None:
+        fusion = fusion_cls(config.fusion, make_grid, models, drops)
+    else:
+        from framework.fusion.wheel_scale import WheelScaleFusion
+
+        try:
+            fusion = WheelScaleFusion(config.fusion, make_grid, models, drops)
+        except ValueError as exc:
+            for s in sensors:
+                s.close()
+            raise AssemblyError(str(exc)) from exc
     decision = registry.decisions.get(config.decision.kind).from_config(config.decision)  # type: ignore[attr-defined]
     return Assembly(
         config, config_dir, world, vehicle, sensors, models, fusion, decision, drops, geometry

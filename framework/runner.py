@@ -113,7 +113,7 @@ class Runner:
 
     def _map_pose(self) -> tuple[int, Pose2D] | None:
         last = self.poses.last_stamp
-        return None if last is None else (last, self.poses.at(last))
+        return None if last is None else (last, self.asm.fusion.map_pose(self.poses.at(last)))
 
     def _topics(self) -> set[str]:
         topics = {TOPIC_RANGE, TOPIC_POSE, TOPIC_RAW}
@@ -195,9 +195,12 @@ class Runner:
             return
         self.ledger.deliver(obs.source)
         self.rec.set_time(obs.stamp_ns)
-        self.rec.log_vehicle_pose(
-            obs.pose, self.asm.vehicle.footprint_m, self.asm.vehicle.footprint_center_m
-        )
+        if self.rec.enabled:
+            self.rec.log_vehicle_pose(
+                self.asm.fusion.map_pose(obs.pose),
+                self.asm.vehicle.footprint_m,
+                self.asm.vehicle.footprint_center_m,
+            )
         self._hand_to_consumers(TOPIC_POSE, obs)
         self._fuse_parked()
 
@@ -312,7 +315,8 @@ class Runner:
         if every_local is not None and step % every_local == 0 and last is not None:
             res = self.asm.geometry.resolution_m
             window = VehicleWindow(cfg.depth_of_view_m, cfg.local_map_half_width_m, res)
-            self.rec.log_local_map(self.asm.fusion.global_map, self.poses.at(last), window)
+            pose = self.asm.fusion.map_pose(self.poses.at(last))
+            self.rec.log_local_map(self.asm.fusion.global_map, pose, window)
         if step % cfg.maps_every_n_steps == 0:
             self._record_maps(stamp_ns)
 

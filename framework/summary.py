@@ -53,6 +53,9 @@ class RunSummary:
             },
             "observed_cells": int(asm.fusion.global_map.observed.sum()),
         }
+        report = getattr(asm.fusion, "calibration_report", None)
+        if report is not None:
+            metrics["wheel_scale"] = report()
         quality = assembly_map_quality(asm, labels)
         if quality is not None:
             metrics["map_quality"] = quality.as_dict()
@@ -152,6 +155,12 @@ class RunSummary:
             lines.append(
                 f"map quality      accuracy (observed) {q.get('accuracy_observed')}, "
                 f"coverage {q.get('coverage')}, cross-entropy {q.get('cross_entropy_observed')}"
+            )
+        ws = self.metrics.get("wheel_scale")
+        if ws:
+            lines.append(
+                f"wheel scale      error estimated {100 * ws['estimate']:+.2f} %, map of the "
+                f"{100 * ws['published']:+.2f} % candidate (of {ws['candidates']}, by conflict)"
             )
         for i, o in enumerate(self.metrics.get("objects", [])):
             (x, y), (ln, wd) = o["centre_m"], o["size_m"]

@@ -1,7 +1,15 @@
 # The room experiment (thesis 3.4.6, fig. 3.35-3.37): the car-like vehicle drives a loop
-# through a furnished room of about 6 x 5 m; the eight IR sensors (backend emulator: the
+# through a furnished room of about 6 x 5 m with the eight IR sensors (backend emulator: the
 # real driver over a pty) and dead reckoning from the wheel encoder and steering
 # potentiometer; views fused into the global map at 0.1 m, thresholded at 60 %.
+# Two departures from the thesis, each measured in the README (room_thesis.yaml has
+# neither; same seed, same raw data):
+# - fusion.inverse_model: surface: the windows end at the reading's bin, which starts at
+#   the reading (RangeSensorModel.surface_windows): no occupied band behind the walls;
+# - fusion.wheel_scale: the views are fused under 13 candidate wheel scale errors (-1.5 %
+#   to +1.5 %) and the global map of the candidate whose views contradict each other
+#   least is published (framework/fusion/wheel_scale.py): the odometry's one constant
+#   error, estimated from the IR views alone.
 name: room
 description: "Car-like robot with the IR array and odometry in a furnished room (thesis 3.4.6)"
 world: worlds/room.yaml
@@ -38,6 +46,8 @@ fusion:
   kind: global_grid
   rasterizer: center_point
   rule: bayes
+  inverse_model: surface      # the windows end at the reading's bin (see the header)
+  wheel_scale: {}             # span 1.5 %, step 0.25 % (see the header)
 
 decision:
   kind: threshold

@@ -1,7 +1,8 @@
 # The room experiment of room.yaml with the vehicle's true pose in place of dead reckoning:
-# the same vehicle, route, encoders and IR array (same seed, so the same raw data), but every
-# view is registered at the simulated true pose. The difference to room.yaml is what the
-# odometry's drift costs the map.
+# the same vehicle, route, encoders and IR array (same seed, so the same raw data) and the
+# same surface windows, but every view is registered at the simulated true pose (so no
+# wheel-scale calibration either). The difference to room.yaml is what the odometry's drift
+# still costs the map after the calibration; to room_thesis.yaml, both departures.
 name: room_true_pose
 description: "The room experiment registered at the true pose (no dead-reckoning drift)"
 world: worlds/room.yaml
@@ -38,6 +39,7 @@ fusion:
   kind: global_grid
   rasterizer: center_point
   rule: bayes
+  inverse_model: surface      # as room.yaml
 
 decision:
   kind: threshold

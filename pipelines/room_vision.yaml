@@ -51,6 +51,8 @@ fusion:
   kind: global_grid
   rasterizer: center_point
   rule: bayes
+  inverse_model: surface      # as room.yaml: the windows end at the reading's bin
+  wheel_scale: {}             # as room.yaml: the wheel's scale calibrated by the views' conflict
 
 decision:
   kind: threshold

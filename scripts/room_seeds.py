@@ -5,8 +5,9 @@ Each seed draws other sensor noise and another wheel scale error (the odometry's
 the spread shows how much of a single run's figure is the draw. Run:
 ``.venv/bin/python scripts/room_seeds.py [PIPELINE] [N_SEEDS] [--true-pose]`` (default
 ``room``, 10). ``--true-pose`` registers every view at the simulated true pose instead of
-dead reckoning (the pipeline's ``odometry`` sensor replaced by ``true_pose``, as
-``room_true_pose.yaml`` does): what the inverse model gives without the drift.
+dead reckoning (the pipeline's ``odometry`` sensor replaced by ``true_pose`` and the
+wheel-scale calibration dropped, as ``room_true_pose.yaml`` does): what the inverse model
+gives without the drift.
 """
 
 from __future__ import annotations
@@ -31,10 +32,12 @@ from framework.sim.ground_truth import ground_truth_raster  # noqa: E402
 
 
 def at_true_pose(data: dict) -> None:
-    """Replace the pipeline's odometry sensors by ``true_pose`` ones of the same name."""
+    """Replace the pipeline's odometry sensors by ``true_pose`` ones of the same name (and
+    drop the wheel-scale calibration: the true pose has no scale error to estimate)."""
     for i, sensor in enumerate(data["sensors"]):
         if sensor["kind"] == "odometry":
             data["sensors"][i] = {"name": sensor["name"], "kind": "true_pose", "period_s": 0.02}
+    data["fusion"].pop("wheel_scale", None)
 
 
 def one_seed(

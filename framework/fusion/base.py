@@ -17,6 +17,35 @@ from framework.observations import RangeObservation
 from framework.sensor_models import SURFACE_RENORMALISATION, RangeSensorModel
 
 
+class WheelScaleConfig(BaseModel):
+    """``fusion.wheel_scale``: the candidate wheel scale errors (fractions of travel)."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+    span: float = Field(
+        0.015,
+        gt=0,
+        le=0.2,
+        description="Largest scale error tried, either sign (0.015 = 1.5 %: 3 sigma of the "
+        "default wheel's).",
+    )
+    step: float = Field(0.0025, gt=0, description="Spacing of the candidates (0.0025 = 0.25 %).")
+
+    @model_validator(mode="after")
+    def _some_candidates(self) -> WheelScaleConfig:
+        if self.step > self.span:
+            raise ValueError(f"wheel_scale: step {self.step} is larger than span {self.span}")
+        if len(self.errors()) > 201:
+            raise ValueError(
+                f"wheel_scale: span / step gives {len(self.errors())} candidates (at most 201)"
+            )
+        return self
+
+    def errors(self) -> np.ndarray:
+        """The candidate scale errors ``e_k``, ascending, symmetric about 0 and holding 0."""
+        n = int(np.floor(self.span / self.step + 1e-9))
+        return np.arange(-n, n + 1, dtype=np.float64) * self.step
+
+
 class FusionConfig(BaseModel):
     """Fields every fusion section has; strategies subclass it and add ``kind``."""
 
@@ -66,6 +95,13 @@ class FusionConfig(BaseModel):
         "one core while no clamp binds, but where the second part drives a cell into a clamp "
         "and back the overshoot stays: a cell at the free clamp that a view then hits often "
         "can end occupied on one core and still free here, or the other way round).",
+    )
+
+    wheel_scale: WheelScaleConfig | None = Field(
+        None,
+        description="Calibrate the odometry's wheel scale online by the maps' self-"
+        "consistency (framework.fusion.wheel_scale): the views are fused under candidate "
+        "scale errors and the least-conflict candidate's maps published. None: off.",
     )
 
     @model_validator(mode="after")
@@ -126,6 +162,13 @@ class FusionStrategy(ABC):
     def set_pose_covariance(self, covariance: np.ndarray | None) -> None:  # noqa: B027
         """The pose covariance (3x3, x y theta) at the next view's stamp; for strategies that
         blur by pose uncertainty (3.3.3 d). Called by the runner before each ``integrate``."""
+
+    def map_pose(self, pose: Pose2D) -> Pose2D:
+        """The vehicle pose ``pose`` (the pose track's, i.e. dead reckoning's) in the frame of
+        the global map: itself, unless the strategy re-registers the views
+        (:class:`framework.fusion.wheel_scale.WheelScaleFusion`). What the recording draws
+        over the map and navigation plans from."""
+        return pose
 
     def finish(self) -> bool:
         """End of the run: compose what is still pending; True if the maps changed."""

@@ -14,7 +14,7 @@ from framework.fusion.base import FusionConfig, FusionStep, FusionStrategy
 from framework.geometry import Pose2D
 from framework.grid import OccupancyGrid
 from framework.observations import RangeObservation
-from framework.sensor_models import RangeSensorModel
+from framework.sensor_models import BeamWindows, RangeSensorModel
 
 
 class GlobalGridConfig(FusionConfig):
@@ -28,6 +28,31 @@ def register_view(obs: RangeObservation, pose: Pose2D) -> tuple[np.ndarray, np.n
     return origins, angles
 
 
+def usable_beams(obs: RangeObservation, drops: DropCounter) -> tuple[np.ndarray, np.ndarray]:
+    """``(valid, ranges_m)`` of a view: the beams to fuse, and the ranges as float64. Beams
+    without a return, and ranges that are NaN, infinite or negative (a sensor's bug must
+    neither reach the grid nor stop the run), are left out and counted in ``drops``."""
+    valid = np.asarray(obs.valid, dtype=bool)
+    if not valid.all():
+        drops.add(obs.source, "no_return", int((~valid).sum()))
+    ranges = np.asarray(obs.ranges_m, dtype=np.float64)
+    bad = valid & ~(np.isfinite(ranges) & (ranges >= 0.0))
+    if bad.any():
+        drops.add(obs.source, "invalid_range", int(bad.sum()))
+        valid = valid & ~bad
+    return valid, ranges
+
+
+def view_windows(
+    model: RangeSensorModel, ranges_m: np.ndarray, config: FusionConfig
+) -> BeamWindows:
+    """The windows fused for readings ``ranges_m`` (m): the sensor model's whole windows, or
+    with ``inverse_model: surface`` those cut at the surface."""
+    if config.inverse_model == "surface":
+        return model.surface_windows(ranges_m, config.surface_renormalisation)
+    return model.windows(ranges_m)
+
+
 def update_with_view(
     grid: OccupancyGrid,
     model: RangeSensorModel,
@@ -37,23 +62,12 @@ def update_with_view(
     drops: DropCounter,
 ) -> FusionStep:
     """Fuse one sensor view into ``grid`` (the global map, or a local sensor map), registered
-    at ``pose``. Beams without a return, and ranges that are NaN, infinite or negative (a
-    sensor's bug must neither reach the grid nor stop the run), are dropped and counted."""
-    valid = np.asarray(obs.valid, dtype=bool)
-    if not valid.all():
-        drops.add(obs.source, "no_return", int((~valid).sum()))
-    ranges = np.asarray(obs.ranges_m, dtype=np.float64)
-    bad = valid & ~(np.isfinite(ranges) & (ranges >= 0.0))
-    if bad.any():
-        drops.add(obs.source, "invalid_range", int(bad.sum()))
-        valid = valid & ~bad
+    at ``pose``; the beams :func:`usable_beams` leaves out are dropped and counted."""
+    valid, ranges = usable_beams(obs, drops)
     origins, angles = register_view(obs, pose)
     if not valid.any():
         return FusionStep(0, 0, origins, angles)
-    if config.inverse_model == "surface":
-        win = model.surface_windows(ranges[valid], config.surface_renormalisation)
-    else:
-        win = model.windows(ranges[valid])
+    win = view_windows(model, ranges[valid], config)
     batch = BeamBatch(
         origins_m=origins[valid],
         angles_rad=angles[valid],

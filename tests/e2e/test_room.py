@@ -1,8 +1,9 @@
 """The room experiment (issue 5, thesis 3.4.6): both fusion strategies on the same data, the
 pose-uncertainty blur under raised drift, and the room's objects found in the decided map.
 
-Each test runs ``pipelines/room.yaml`` or ``room_opinion_pool.yaml`` with a few keys changed
-(written to a temporary file; the world path is made absolute), seeded, without a recording.
+Each test runs ``pipelines/room.yaml``, ``room_thesis.yaml`` or ``room_opinion_pool.yaml``
+with a few keys changed (written to a temporary file; the world path is made absolute),
+seeded, without a recording.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from framework.sim.world import WorldConfig
 from tests.conftest import PIPELINES
 
 ROOM = PIPELINES / "room.yaml"
-ROOM_SURFACE = PIPELINES / "room_surface.yaml"
+ROOM_THESIS = PIPELINES / "room_thesis.yaml"
 ROOM_POOL = PIPELINES / "room_opinion_pool.yaml"
 WIDE_CLAMP = [1e-300, 1.0 - 1e-15]  # log-odds -690.8 / +34.5: never reached in these runs
 
@@ -76,7 +77,7 @@ def _pair(tmp: Path, plugins, clamp: list[float] | None) -> tuple[RawTapRunner, 
         common["grid__clamp"] = clamp
         common["run__duration_s"] = 8.0
         common["sensors__3__model"] = {"kind": "histogram", "masses": [0.25, 0.5, 0.25]}
-    gg = _run(_variant(tmp, ROOM, "room_gg", **common), plugins)
+    gg = _run(_variant(tmp, ROOM_THESIS, "room_gg", **common), plugins)
     op = _run(
         _variant(
             tmp,
@@ -158,13 +159,56 @@ def default_room(plugins) -> RawTapRunner:
     return _run(ROOM, plugins)
 
 
-def test_every_box_and_the_table_is_found_within_0_2_m(default_room):
+def _map_bars(asm) -> tuple[float, float]:
+    """Issue 5's two figures: accuracy of the decided observed cells and the fraction of the
+    wall cells the beams reached that are decided occupied."""
+    from framework.map_quality import wall_cells_reached
+    from framework.sim.ground_truth import ground_truth_raster
+
+    grid = asm.fusion.global_map
+    labels = asm.decision.decide(grid)
+    quality = assembly_map_quality(asm, labels)
+    walls = wall_cells_reached(labels, ground_truth_raster(asm.world, asm.geometry), grid.observed)
+    return quality.accuracy_observed, walls.fraction
+
+
+def test_the_room_with_default_noise_meets_both_map_bars(default_room):
+    # issue 5: global_grid, threshold 0.6, default noise (seed 0 draws a wheel scale error
+    # of +0.81 %), the views registered by dead reckoning with the wheel scale calibrated
+    accuracy, walls = _map_bars(default_room.asm)
+    report = default_room.asm.fusion.calibration_report()
+    print(
+        f"\nroom: accuracy {accuracy:.4f}, walls {walls:.3f}, wheel scale {report['estimate']:+.4%}"
+    )
+    assert accuracy >= 0.95
+    assert walls >= 0.80
+
+
+def test_the_wheel_scale_calibration_is_what_lifts_the_room_over_the_bars(tmp_path, plugins):
+    # the same pipeline with the calibration off (plain dead reckoning): seed 0's 0.81 % wheel
+    # scale error smears the walls, and the map misses both bars
+    asm = _run(_variant(tmp_path, ROOM, "room_plain", fusion__wheel_scale=None), plugins).asm
+    accuracy, walls = _map_bars(asm)
+    print(f"\nroom without the calibration: accuracy {accuracy:.4f}, walls {walls:.3f}")
+    assert accuracy < 0.95 and walls < 0.80
+
+
+@pytest.fixture(scope="module")
+def thesis_room(plugins) -> RawTapRunner:
+    """``room_thesis.yaml`` as shipped: the thesis's whole windows, plain dead reckoning."""
+    return _run(ROOM_THESIS, plugins)
+
+
+def test_every_box_and_the_table_is_found_within_0_2_m(thesis_room):
+    # with the thesis's windows (fig. 3.43-3.44's map): the evidence behind each face fills
+    # the objects in. room.yaml's surface windows mark only the faces the route sees, and
+    # the table's west and north faces are never seen: its centre there is 0.25 m east
     world = WorldConfig.model_validate(
         yaml.safe_load((PIPELINES / "worlds" / "room.yaml").read_text())
     )
     boxes = [ob for ob in world.obstacles if ob.kind == "box"]
     assert len(boxes) == 3  # the table and two boxes
-    asm = default_room.asm
+    asm = thesis_room.asm
     objects = find_objects(asm.decision.decide(asm.fusion.global_map), asm.geometry)
     for box in boxes:
         dist = [math.dist(o.centre_m, box.center_m) for o in objects]
@@ -181,21 +225,13 @@ def test_surface_windows_at_the_true_pose_meet_both_map_bars_and_the_thesis_ones
     # issue 5's bars (accuracy >= 0.95 of decided observed cells, >= 80 % of the reached wall
     # cells decided occupied) with the drift taken away: the surface windows meet both,
     # Appendix A's whole windows miss the accuracy (the band behind every wall)
-    from framework.map_quality import wall_cells_reached
-    from framework.sim.ground_truth import ground_truth_raster
-
     true_pose = {"name": "odo", "kind": "true_pose", "period_s": 0.02}
     figures = {}
-    for name, base in (("surface", ROOM_SURFACE), ("thesis", ROOM)):
-        path = _variant(tmp_path, base, f"tp_{name}", sensors__2=true_pose)
-        asm = _run(path, plugins).asm
-        grid = asm.fusion.global_map
-        labels = asm.decision.decide(grid)
-        quality = assembly_map_quality(asm, labels)
-        walls = wall_cells_reached(
-            labels, ground_truth_raster(asm.world, asm.geometry), grid.observed
+    for name, base in (("surface", ROOM), ("thesis", ROOM_THESIS)):
+        path = _variant(
+            tmp_path, base, f"tp_{name}", sensors__2=true_pose, fusion__wheel_scale=None
         )
-        figures[name] = (quality.accuracy_observed, walls.fraction)
+        figures[name] = _map_bars(_run(path, plugins).asm)
     accuracy, walls = figures["surface"]
     assert accuracy >= 0.95 and walls >= 0.80, figures
     assert figures["thesis"][0] < 0.95, figures

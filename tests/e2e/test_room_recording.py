@@ -27,6 +27,8 @@ def _pipeline(tmp: Path, fusion: str) -> Path:
     text = text.replace("world: worlds/", f"world: {PIPELINES}/worlds/")
     text = re.sub(r"duration_s: [0-9.]+", f"duration_s: {DURATION_S}", text)
     text = text.replace("kind: global_grid", f"kind: {fusion}")
+    if fusion != "global_grid":  # the wheel-scale calibration stacks global grids only
+        text = re.sub(r"\n  wheel_scale: .*", "", text)
     path = tmp / f"room_{fusion}.yaml"
     path.write_text(text)
     return path

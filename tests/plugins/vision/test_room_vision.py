@@ -63,9 +63,9 @@ def test_recording_holds_image_pinhole_pose_and_ranges(plugins, tmp_path) -> Non
 
 
 def test_ir_and_vision_beat_ir_alone_on_the_room(plugins, tmp_path) -> None:
-    # shortened to 20 s; over the full 45 s dead-reckoning drift makes the many confident
-    # vision readings cost more than they bring (plugins/vision/README.md, "Room")
-    a, b = _short(tmp_path, "room", 20.0), _short(tmp_path, "room_vision", 20.0)
+    # the whole 45 s loop, as shipped (seed 0): both pipelines calibrate the wheel scale from
+    # their own views (with the camera's ranges among them in room_vision.yaml)
+    a, b = _short(tmp_path, "room", 45.0), _short(tmp_path, "room_vision", 45.0)
     result = compare_pipelines([a, b], plugins, confine_paths=False)
     assert result.raw_identical
     ir, both = (r.metrics for r in result.runs)

@@ -1,11 +1,10 @@
-# The room experiment of room.yaml with the windows cut at the surface (fusion.inverse_model:
-# surface, RangeSensorModel.surface_windows): no occupied evidence behind a reading,
-# the reading's bin on the obstacle's side of the measured surface. Everything else is
-# room.yaml's (same seed, same raw data), so `gridfuse compare pipelines/room.yaml
-# pipelines/room_surface.yaml` shows the trade: higher accuracy and lower cross-entropy,
-# fewer wall cells decided occupied.
-name: room_surface
-description: "The room experiment with the windows cut at the surface (no evidence behind a reading)"
+# The room experiment as the thesis did it (3.4.6, fig. 3.35-3.37): room.yaml's vehicle,
+# route, IR array (backend emulator: the real driver over a pty) and raw data, with
+# Appendix A's whole windows (evidence behind every reading too) and plain dead reckoning
+# from the wheel encoder and steering potentiometer (the wheel's scale error uncorrected);
+# views fused into the global map at 0.1 m, thresholded at 60 %.
+name: room_thesis
+description: "The room experiment with the thesis's windows and plain dead reckoning (3.4.6)"
 world: worlds/room.yaml
 
 grid:
@@ -40,7 +39,6 @@ fusion:
   kind: global_grid
   rasterizer: center_point
   rule: bayes
-  inverse_model: surface      # the windows end at the reading's bin (see the header)
 
 decision:
   kind: threshold

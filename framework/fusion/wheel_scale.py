@@ -1,0 +1,301 @@
+"""Online calibration of the odometry's wheel scale by the maps' self-consistency.
+
+Dead reckoning (3.4.1) integrates the wheel encoder's travel; a wheel whose effective
+radius is off by a fraction ``e`` (tyre, load, calibration) scales every distance *and*,
+on a car-like vehicle whose heading rate is ``v tan(delta) / L``, every heading change by
+``1 + e``. After a loop of the room (about 440 degrees of turn) a 1 % error is 4 degrees
+of heading, and the global map smears: the same wall seen from two places lands in two
+places. The views are then *inconsistent*: cells that one view passes through as free
+another view reports as hit.
+
+``fusion.wheel_scale`` (with ``kind: global_grid``) fuses every view under ``K``
+candidate scale errors ``e_k`` (spread over ``[-span, +span]`` at ``step``) at once, each
+into its own global map, registered on the odometry's increments divided by ``1 + e_k``
+(:class:`ScaledDeadReckoning`). Each candidate also keeps the evidence its views put in
+every cell, the positive and the negative log-odds increments apart (its ledgers, filled
+by :func:`framework.kernels._evidence.flush_evidence`); its **conflict** is
+``sum over cells of min(positive, negative)``: evidence the candidate's
+own views contradict. The published maps are those of the candidate of least conflict
+(:func:`least_conflict`, smoothed by a parabola through its neighbours), re-chosen at
+every view, so the global map, the recording and the decision follow the best
+registration found so far. No ground truth is used: only the views and the odometry.
+
+The views are still registered by dead reckoning; what is estimated is one constant of
+the odometry, the wheel's scale. The ``K`` maps are bands of one stacked array (with
+padding rows between them that catch beams leaving a map), so each view is one kernel call
+for the maps and one for the evidence, whatever ``K``: about ``2 K`` times the cell updates
+of one map, and about 17 bytes per cell and candidate. Measured on the room (IR only,
+``scripts/room_seeds.py``), the least-conflict candidate is within 0.5 % of the drawn
+scale error on every seed tried; see the README.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from framework.beam_update import BeamBatch, apply_beams
+from framework.blackboard import DropCounter
+from framework.fusion.base import FusionConfig, FusionStep, FusionStrategy, GridFactory
+from framework.fusion.global_grid import register_view, usable_beams, view_windows
+from framework.geometry import Pose2D
+from framework.grid import GridGeometry, OccupancyGrid
+from framework.kernels._evidence import flush_evidence
+from framework.observations import RangeObservation
+from framework.sensor_models import RangeSensorModel
+
+MAX_BYTES = 1 << 31
+"""Bound of the calibration's arrays (about 17 bytes per cell and candidate: the stacked
+maps, their observed masks, the evidence scratch and the two ledgers): 2 GiB; a
+configuration needing more is refused at assembly."""
+
+EVIDENCE_CLAMP = 1e-9
+"""P(occ) bounds of the scratch grid one view's evidence is written to (about +-20.7 in
+log-odds): far beyond what one view puts in a cell, so the increments are not clamped."""
+
+
+class ScaledDeadReckoning:
+    """The candidates' trajectories: each odometry increment between two views (forward,
+    lateral in the earlier pose's frame, heading change) divided by ``1 + e_k`` and
+    composed onto the candidate's previous pose, from the first view's pose on.
+
+    Exact for the heading (a scale error multiplies every heading change); for the position
+    the increment is the chord between two views, whose direction carries a second-order
+    error (``e`` times half the heading change between views, a few 1e-5 rad here)."""
+
+    def __init__(self, errors: np.ndarray) -> None:
+        self.factors = 1.0 / (1.0 + np.asarray(errors, dtype=np.float64))
+        self._last: Pose2D | None = None
+        self.poses = np.zeros((len(self.factors), 3))
+
+    def at(self, k: int, pose: Pose2D) -> Pose2D:
+        """Candidate ``k``'s pose at the odometry pose ``pose`` (any stamp at or after the
+        last view's): its pose at the last view plus the scaled increment since, without
+        advancing the track; ``pose`` itself before the first view."""
+        last = self._last
+        if last is None:
+            return pose
+        dx, dy = pose.x - last.x, pose.y - last.y
+        c, s = math.cos(last.theta), math.sin(last.theta)
+        fwd, lat = c * dx + s * dy, -s * dx + c * dy
+        dth = (pose.theta - last.theta + math.pi) % (2.0 * math.pi) - math.pi
+        f = float(self.factors[k])
+        x, y, th = (float(v) for v in self.poses[k])
+        ck, sk = math.cos(th), math.sin(th)
+        heading = (th + f * dth + math.pi) % (2.0 * math.pi) - math.pi
+        return Pose2D(x + f * (ck * fwd - sk * lat), y + f * (sk * fwd + ck * lat), heading)
+
+    def advance(self, pose: Pose2D) -> np.ndarray:
+        """Candidate poses ``(K, 3)`` (x m, y m, heading rad) at the odometry pose ``pose``,
+        the views' poses given in stamp order."""
+        last = self._last
+        if last is None:
+            self.poses[:] = (pose.x, pose.y, pose.theta)
+        else:
+            dx, dy = pose.x - last.x, pose.y - last.y
+            c, s = np.cos(last.theta), np.sin(last.theta)
+            fwd, lat = c * dx + s * dy, -s * dx + c * dy
+            dth = (pose.theta - last.theta + np.pi) % (2.0 * np.pi) - np.pi
+            k = self.factors
+            th = self.poses[:, 2]
+            ck, sk = np.cos(th), np.sin(th)
+            self.poses[:, 0] += k * (ck * fwd - sk * lat)
+            self.poses[:, 1] += k * (sk * fwd + ck * lat)
+            self.poses[:, 2] = th + k * dth
+        self._last = pose
+        return self.poses
+
+
+def least_conflict(errors: np.ndarray, conflict: np.ndarray) -> tuple[int, float]:
+    """The candidate to publish and the estimated scale error.
+
+    The raw minimum (ties go to the smallest ``|e|``, so with no evidence yet it is 0) is
+    refined by the least-squares parabola through it and its two neighbours on each side
+    (``errors`` evenly spaced); the candidate nearest the parabola's vertex is chosen when
+    the vertex lies within those five (the conflict is a noisy sum, and its trend is what
+    tells the scale). Returns ``(index, estimate)``, the estimate being the vertex or, at
+    the ends of the span or with no upward curvature, the raw minimum's ``e``."""
+    order = np.argsort(np.abs(errors), kind="stable")
+    best = int(order[int(np.argmin(conflict[order]))])
+    if 2 <= best <= len(errors) - 3:
+        y = [float(v) for v in conflict[best - 2 : best + 3]]
+        # the parabola a t^2 + b t + c through t = -2..2: sum t^2 = 10, sum t^4 = 34
+        b = (-2.0 * y[0] - y[1] + y[3] + 2.0 * y[4]) / 10.0
+        a = (4.0 * y[0] + y[1] + y[3] + 4.0 * y[4] - 2.0 * sum(y)) / 14.0
+        if a > 0.0 and abs(b / (2.0 * a)) <= 2.0:
+            step = float(errors[best + 1] - errors[best])
+            vertex = float(errors[best]) - step * b / (2.0 * a)
+            return int(np.argmin(np.abs(errors - vertex))), vertex
+    return best, float(errors[best])
+
+
+class WheelScaleFusion(FusionStrategy):
+    """``global_grid`` under ``K`` candidate wheel scale errors; publishes the global map
+    of the least-conflict candidate (see the module docstring). ``estimate``: the current
+    estimate of the scale error (fraction); ``chosen``: the published candidate's index in
+    ``errors``; ``grids``: every candidate's global map."""
+
+    kind = "wheel_scale"
+    Config = FusionConfig
+
+    def __init__(
+        self,
+        config: Any,
+        make_grid: GridFactory,
+        models: dict[str, RangeSensorModel],
+        drops: DropCounter,
+    ) -> None:
+        super().__init__(config, make_grid, models, drops)
+        if config.kind != "global_grid":
+            raise ValueError(
+                f"fusion.wheel_scale needs kind: global_grid (got {config.kind!r}): the "
+                "candidates' maps are bands of one stacked global map"
+            )
+        self.errors = config.wheel_scale.errors()
+        first = make_grid()
+        geo = first.geometry
+        need = 17 * len(self.errors) * geo.width * geo.height
+        if need > MAX_BYTES:
+            raise ValueError(
+                f"fusion.wheel_scale: {len(self.errors)} candidates on a {geo.width} x "
+                f"{geo.height} grid need about {need / 2**20:.0f} MiB (at most "
+                f"{MAX_BYTES / 2**20:.0f}); widen the step or narrow the span"
+            )
+        self.grids = [first] + [make_grid() for _ in self.errors[1:]]
+        free = config.free_probability
+        self._evidence_free = free if free is not None and 0.0 < free < 1.0 else 0.3
+        self.trajectories = ScaledDeadReckoning(self.errors)
+        self.conflict = np.zeros(len(self.errors))
+        self.chosen = int(np.argmin(np.abs(self.errors)))
+        self.estimate = 0.0
+        self.pad = -1
+        self._stack(0)
+
+    # -- FusionStrategy -----------------------------------------------------------------------
+
+    def integrate(self, obs: RangeObservation, pose: Pose2D) -> FusionStep:
+        poses = self.trajectories.advance(pose)
+        model = self.models.get(obs.source)
+        if model is None:
+            self.drops.add(obs.source, "no_sensor_model", obs.n_beams)
+            return FusionStep(0, 0)
+        valid, ranges = usable_beams(obs, self.drops)
+        if valid.any():
+            updates = self._fuse(model, obs, valid, ranges, poses)
+            self.chosen, self.estimate = least_conflict(self.errors, self.conflict)
+        else:
+            updates = 0
+        p = poses[self.chosen]
+        origins, angles = register_view(obs, Pose2D(float(p[0]), float(p[1]), float(p[2])))
+        return FusionStep(int(valid.sum()), updates, origins, angles)
+
+    def maps(self) -> dict[str, OccupancyGrid]:
+        return {"global": self.grids[self.chosen]}
+
+    def calibration_report(self) -> dict[str, Any]:
+        """For the run summary: the estimate and the published candidate's scale error
+        (fractions), the number of candidates and every candidate's conflict."""
+        return {
+            "estimate": self.estimate,
+            "published": float(self.errors[self.chosen]),
+            "candidates": len(self.errors),
+            "errors": [float(e) for e in self.errors],
+            "conflict": [float(c) for c in self.conflict],
+        }
+
+    def map_pose(self, pose: Pose2D) -> Pose2D:
+        """The odometry pose ``pose`` in the published map's frame: the published
+        candidate's track carried on from its last view by the scaled increment."""
+        return self.trajectories.at(self.chosen, pose)
+
+    def warm_up(self) -> None:
+        z = np.zeros((2, 2), np.float32)
+        flush_evidence(z, z.copy(), z.copy(), np.zeros(1), 2, 1, 0, 2, 0, 2)
+
+    # -- the candidates -----------------------------------------------------------------------
+
+    def _fuse(
+        self,
+        model: RangeSensorModel,
+        obs: RangeObservation,
+        valid: np.ndarray,
+        ranges: np.ndarray,
+        poses: np.ndarray,
+    ) -> int:
+        """Fuse one view into every candidate's map and its evidence into the ledgers;
+        returns the cell updates of one candidate (the mean over them)."""
+        cfg = self.config
+        win = view_windows(model, ranges[valid], cfg)
+        reach = win.window_start_m + win.n_bins * win.bin_width_m
+        local = np.asarray(obs.origins_m, dtype=np.float64)[valid]
+        c, s = np.cos(poses[:, 2])[:, None], np.sin(poses[:, 2])[:, None]
+        ox = poses[:, 0, None] + c * local[:, 0] - s * local[:, 1]
+        oy = poses[:, 1, None] + s * local[:, 0] + c * local[:, 1]
+        angles = np.asarray(obs.angles_rad, dtype=np.float64)[valid] + poses[:, 2, None]
+        ex, ey = ox + reach * np.cos(angles), oy + reach * np.sin(angles)
+        geo = self.grids[0].geometry
+        res = geo.resolution_m
+        reach_cells = int(np.ceil(max(float(reach.max()), 0.0) / res)) + 2
+        if reach_cells > self.pad:
+            self._stack(max(reach_cells, self.pad + self.pad // 2))
+        band = geo.height + self.pad
+        shift = (np.arange(len(self.errors)) * (band * res))[:, None]
+        k = len(self.errors)
+        batch = BeamBatch(
+            origins_m=np.column_stack((ox.ravel(), (oy + shift).ravel())),
+            angles_rad=angles.ravel(),
+            window_start_m=np.tile(win.window_start_m, k),
+            masses=np.tile(win.masses, (k, 1)),
+            n_bins=np.tile(win.n_bins, k),
+            bin_width_m=win.bin_width_m,
+        )
+        updates = apply_beams(
+            self._maps, batch, rasterizer=cfg.rasterizer, rule=cfg.rule,
+            free_probability=cfg.free_p(), threads=cfg.threads, merge=cfg.two_core_merge,
+        )  # fmt: skip
+        apply_beams(
+            self._scratch, batch, rasterizer=cfg.rasterizer, rule="bayes",
+            free_probability=self._evidence_free,
+        )  # fmt: skip
+        x = (np.concatenate((ox.ravel(), ex.ravel())) - geo.origin_x_m) / res
+        y = (np.concatenate((oy.ravel(), ey.ravel())) - geo.origin_y_m) / res
+        x0, x1 = max(int(np.floor(x.min())) - 1, 0), min(int(np.floor(x.max())) + 2, geo.width)
+        y0, y1 = int(np.floor(y.min())) - 1, int(np.floor(y.max())) + 2
+        if x0 < x1:
+            flush_evidence(
+                self._scratch.log_odds, self._positive, self._negative, self.conflict,
+                band, geo.height, y0, y1, x0, x1,
+            )  # fmt: skip
+        return updates // k
+
+    def _stack(self, pad: int) -> None:
+        """(Re)build the stacked arrays with ``pad`` rows of padding above every band,
+        keeping what the maps and the ledgers hold; the candidates' grids are rebound to
+        their bands (the same grid objects)."""
+        first = self.grids[0]
+        geo = first.geometry
+        h, k = geo.height, len(self.errors)
+        band = h + pad
+        stacked = GridGeometry(
+            geo.resolution_m, geo.width, k * band, geo.origin_x_m, geo.origin_y_m
+        )
+        maps = OccupancyGrid(stacked, first.prior, first.clamp_min, first.clamp_max)
+        scratch = OccupancyGrid(stacked, 0.5, EVIDENCE_CLAMP, 1.0 - EVIDENCE_CLAMP)
+        scratch.log_odds[...] = 0.0
+        positive = np.zeros(stacked.shape, dtype=np.float32)
+        negative = np.zeros(stacked.shape, dtype=np.float32)
+        for i, grid in enumerate(self.grids):
+            rows = slice(i * band, i * band + h)
+            maps.log_odds[rows] = grid.log_odds
+            maps.observed[rows] = grid.observed
+            if self.pad >= 0:
+                old = slice(i * (h + self.pad), i * (h + self.pad) + h)
+                positive[rows] = self._positive[old]
+                negative[rows] = self._negative[old]
+            grid.log_odds = maps.log_odds[rows]
+            grid.observed = maps.observed[rows]
+        self._maps, self._scratch = maps, scratch
+        self._positive, self._negative = positive, negative
+        self.pad = pad
