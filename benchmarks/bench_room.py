@@ -8,7 +8,8 @@ compile or cache load is measured apart (``startup_s``: the kernels' warm-up, on
 process, before anything is timed), and so is building the pipeline (``assemble_s``: the
 IR emulator's pty, the world raster, ...). Bars: 50 without recording, 10 with it.
 
-Each variant runs ``REPETITIONS`` times (the median is kept): one run is ~10 s of wall time.
+Each variant runs ``REPETITIONS`` times (default 3; the median is kept): one run is 1-2 s of
+wall time.
 
 Run alone: ``.venv/bin/python benchmarks/bench_room.py``.
 """
@@ -35,7 +36,7 @@ from framework.runner import Runner  # noqa: E402
 
 PIPELINES = ROOT / "pipelines"
 ROOM_PIPELINES = ("room.yaml", "room_opinion_pool.yaml")
-REPETITIONS = int(os.environ.get("GRIDFUSE_BENCH_ROOM_REPETITIONS", "1"))
+REPETITIONS = int(os.environ.get("GRIDFUSE_BENCH_ROOM_REPETITIONS", "3"))
 BARS = {"no recording": 50.0, "recording (.rrd)": 10.0}
 
 

@@ -121,6 +121,33 @@ class BeamBatch:
     def __len__(self) -> int:
         return int(self.angles_rad.shape[0])
 
+    def repeated(self, k: int, origins_m: np.ndarray, angles_rad: np.ndarray) -> BeamBatch:
+        """This batch's windows ``k`` times over, with new beam geometry: beam ``j * n + i``
+        has beam ``i``'s window and ``origins_m[j * n + i]``, ``angles_rad[j * n + i]``
+        (float64, C-contiguous, finite: checked). The windows were checked when this batch
+        was made, so only the geometry is (the wheel-scale calibration's candidates)."""
+        n = len(self)
+        origins = np.ascontiguousarray(origins_m, dtype=np.float64)
+        angles = np.ascontiguousarray(angles_rad, dtype=np.float64)
+        if origins.shape != (k * n, 2) or angles.shape != (k * n,):
+            raise ValueError(
+                f"need origins ({k * n}, 2) and angles ({k * n},), got {origins.shape}, "
+                f"{angles.shape}"
+            )
+        if not (np.isfinite(origins).all() and np.isfinite(angles).all()):
+            raise ValueError("origins_m and angles_rad must be finite")
+        out = object.__new__(BeamBatch)
+        for name, arr in (
+            ("origins_m", origins),
+            ("angles_rad", angles),
+            ("window_start_m", np.tile(self.window_start_m, k)),
+            ("masses", np.tile(self.masses, (k, 1))),
+            ("n_bins", np.tile(self.n_bins, k)),
+            ("bin_width_m", self.bin_width_m),
+        ):
+            object.__setattr__(out, name, arr)
+        return out
+
 
 def _codes(rasterizer: str, rule: str) -> tuple[int, int]:
     if rasterizer not in _RASTERIZER_CODES:

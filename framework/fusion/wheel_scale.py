@@ -42,7 +42,7 @@ from framework.fusion.base import FusionConfig, FusionStep, FusionStrategy, Grid
 from framework.fusion.global_grid import register_view, usable_beams, view_windows
 from framework.geometry import Pose2D
 from framework.grid import GridGeometry, OccupancyGrid
-from framework.kernels._evidence import flush_evidence
+from framework.kernels._evidence import candidate_beams, flush_evidence
 from framework.observations import RangeObservation
 from framework.sensor_models import RangeSensorModel
 
@@ -213,6 +213,11 @@ class WheelScaleFusion(FusionStrategy):
     def warm_up(self) -> None:
         z = np.zeros((2, 2), np.float32)
         flush_evidence(z, z.copy(), z.copy(), np.zeros(1), 2, 1, 0, 2, 0, 2)
+        one = np.zeros((1, 3))
+        candidate_beams(
+            one, np.zeros((1, 2)), np.zeros(1), np.ones(1), 1.0, 0.0, 0.0, 0.1,
+            np.empty((1, 2)), np.empty(1), np.empty(4, np.int64),
+        )  # fmt: skip
 
     # -- the candidates -----------------------------------------------------------------------
 
@@ -228,47 +233,48 @@ class WheelScaleFusion(FusionStrategy):
         returns the cell updates of one candidate (the mean over them)."""
         cfg = self.config
         win = view_windows(model, ranges[valid], cfg)
-        reach = win.window_start_m + win.n_bins * win.bin_width_m
-        local = np.asarray(obs.origins_m, dtype=np.float64)[valid]
-        c, s = np.cos(poses[:, 2])[:, None], np.sin(poses[:, 2])[:, None]
-        ox = poses[:, 0, None] + c * local[:, 0] - s * local[:, 1]
-        oy = poses[:, 1, None] + s * local[:, 0] + c * local[:, 1]
-        angles = np.asarray(obs.angles_rad, dtype=np.float64)[valid] + poses[:, 2, None]
-        ex, ey = ox + reach * np.cos(angles), oy + reach * np.sin(angles)
+        view = BeamBatch(
+            obs.origins_m[valid],
+            obs.angles_rad[valid],
+            win.window_start_m,
+            win.masses,
+            win.n_bins,
+            win.bin_width_m,
+        )  # fmt: skip: the view's own beams (vehicle frame), its windows checked once
         geo = self.grids[0].geometry
         res = geo.resolution_m
+        reach = view.window_start_m + view.n_bins * view.bin_width_m
         reach_cells = int(np.ceil(max(float(reach.max()), 0.0) / res)) + 2
         if reach_cells > self.pad:
             self._stack(max(reach_cells, self.pad + self.pad // 2))
         band = geo.height + self.pad
-        shift = (np.arange(len(self.errors)) * (band * res))[:, None]
-        k = len(self.errors)
-        batch = BeamBatch(
-            origins_m=np.column_stack((ox.ravel(), (oy + shift).ravel())),
-            angles_rad=angles.ravel(),
-            window_start_m=np.tile(win.window_start_m, k),
-            masses=np.tile(win.masses, (k, 1)),
-            n_bins=np.tile(win.n_bins, k),
-            bin_width_m=win.bin_width_m,
-        )
+        k, n = len(self.errors), len(view)
+        origins, angles, box = np.empty((k * n, 2)), np.empty(k * n), np.empty(4, np.int64)
+        candidate_beams(
+            poses, view.origins_m, view.angles_rad, reach, band * res, geo.origin_x_m,
+            geo.origin_y_m, res, origins, angles, box,
+        )  # fmt: skip
+        batch = view.repeated(k, origins, angles)
         updates = apply_beams(
             self._maps, batch, rasterizer=cfg.rasterizer, rule=cfg.rule,
             free_probability=cfg.free_p(), threads=cfg.threads, merge=cfg.two_core_merge,
         )  # fmt: skip
+        x0, x1, y0, y1 = (int(v) for v in box)
+        self._score(batch, band, y0, y1, max(x0, 0), min(x1, geo.width))
+        return updates // k
+
+    def _score(self, batch: BeamBatch, band: int, y0: int, y1: int, x0: int, x1: int) -> None:
+        """One view's evidence into the scratch and from there into the ledgers."""
+        cfg = self.config
         apply_beams(
             self._scratch, batch, rasterizer=cfg.rasterizer, rule="bayes",
             free_probability=self._evidence_free,
         )  # fmt: skip
-        x = (np.concatenate((ox.ravel(), ex.ravel())) - geo.origin_x_m) / res
-        y = (np.concatenate((oy.ravel(), ey.ravel())) - geo.origin_y_m) / res
-        x0, x1 = max(int(np.floor(x.min())) - 1, 0), min(int(np.floor(x.max())) + 2, geo.width)
-        y0, y1 = int(np.floor(y.min())) - 1, int(np.floor(y.max())) + 2
         if x0 < x1:
             flush_evidence(
                 self._scratch.log_odds, self._positive, self._negative, self.conflict,
-                band, geo.height, y0, y1, x0, x1,
+                band, self.grids[0].geometry.height, y0, y1, x0, x1,
             )  # fmt: skip
-        return updates // k
 
     def _stack(self, pad: int) -> None:
         """(Re)build the stacked arrays with ``pad`` rows of padding above every band,

@@ -1,6 +1,7 @@
 """Kernel of the wheel-scale calibration's conflict ledger (:mod:`framework.fusion.wheel_scale`).
 
-One view's log-odds evidence has been written, for ``K`` candidates at once, into a
+:func:`candidate_beams` lays one view's beams out for ``K`` candidate poses at once, each
+candidate's in its band. The view's log-odds evidence is then written, for all ``K``, into a
 scratch grid of ``K`` stacked bands (rows ``k * band`` to ``k * band + height`` are candidate
 ``k``'s cells, the ``band - height`` rows above them padding that catches beams leaving the
 map). :func:`flush_evidence` moves it into the candidates' ledgers over one box and zeroes
@@ -61,3 +62,50 @@ def flush_evidence(
                     negative[r, c] = n
                 acc += min(p, n) - before
         conflict[k] += acc
+
+
+@njit(cache=True, nogil=True)
+def candidate_beams(
+    poses: np.ndarray,
+    local: np.ndarray,
+    angles: np.ndarray,
+    reach: np.ndarray,
+    band_m: float,
+    origin_x: float,
+    origin_y: float,
+    res: float,
+    out_origins: np.ndarray,
+    out_angles: np.ndarray,
+    box: np.ndarray,
+) -> None:  # pragma: no cover - compiled
+    """The world-frame beams of one view for every candidate pose: beam ``k * n + i`` starts
+    at ``poses[k]`` composed with ``local[i]`` (vehicle frame, m), shifted up by
+    ``k * band_m`` (its candidate's band), heading ``poses[k, 2] + angles[i]``.
+    ``box`` (int64, 4) gets the cells the beams can reach, unshifted, over all candidates:
+    ``x0, x1, y0, y1`` with ``x1``, ``y1`` exclusive and a cell of margin (``reach[i]``:
+    beam ``i``'s window end, m), not clipped to any grid."""
+    n = local.shape[0]
+    xmin = ymin = np.inf
+    xmax = ymax = -np.inf
+    for k in range(poses.shape[0]):
+        px, py, th = poses[k, 0], poses[k, 1], poses[k, 2]
+        c, s = np.cos(th), np.sin(th)
+        shift = k * band_m
+        for i in range(n):
+            ox = px + c * local[i, 0] - s * local[i, 1]
+            oy = py + s * local[i, 0] + c * local[i, 1]
+            a = th + angles[i]
+            ex = ox + reach[i] * np.cos(a)
+            ey = oy + reach[i] * np.sin(a)
+            j = k * n + i
+            out_origins[j, 0] = ox
+            out_origins[j, 1] = oy + shift
+            out_angles[j] = a
+            xmin = min(xmin, ox, ex)
+            xmax = max(xmax, ox, ex)
+            ymin = min(ymin, oy, ey)
+            ymax = max(ymax, oy, ey)
+    box[0] = int(np.floor((xmin - origin_x) / res)) - 1
+    box[1] = int(np.floor((xmax - origin_x) / res)) + 2
+    box[2] = int(np.floor((ymin - origin_y) / res)) - 1
+    box[3] = int(np.floor((ymax - origin_y) / res)) + 2
