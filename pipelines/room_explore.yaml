@@ -2,7 +2,8 @@
 # furnished room (thesis 3.4.6) knowing nothing, and drives to the nearest reachable
 # frontier of its own decided global map (plugins/vehicle/explore.py) until none is left
 # or the time limit; the reflex on the IR ranges (plugins/vehicle/avoidance.py) slows and
-# stops it before anything it sees. Sensors, fusion and decision as pipelines/room.yaml.
+# stops it before anything it sees. Sensors, fusion and decision as pipelines/room_thesis.yaml
+# (the thesis's windows, plain dead reckoning; see plugins/vehicle/README.md for why).
 # The plan, the goal, the frontier and the vehicle's path go to rerun under world/navigation.
 name: room_explore
 description: "Frontier-based exploration of the furnished room with IR avoidance (issue 9)"

@@ -75,11 +75,15 @@ class MapGuard:
 
     def backward_room_m(self, pose: Pose2D, steering_rad: float, max_m: float) -> float:
         """How far (m, up to ``max_m``) the car may back up, straight and at
-        ``steering_rad`` (the lesser), keeping ``margin_m`` behind and beside it."""
+        ``steering_rad`` (the lesser), keeping ``margin_m`` behind and beside it. A mapped
+        obstacle already within the side margin at the start (the car nosed up beside a
+        box) is tested against the footprint itself, as the reflex does: backing away from
+        it is what the car needs."""
         m = self.margin_m + self._half_cell
         x0, x1, y0, y1 = self.rect
-        rect = (x0 - m, x1, y0 - m, y1 + m)
+        rect = (x0 - m, x1, y0, y1)
         local = to_vehicle(pose, self.points)
         return min(
-            free_travel_m(local, rect, self._kappa(k), -max_m, STEP_M) for k in (0.0, steering_rad)
+            free_travel_m(local, rect, self._kappa(k), -max_m, STEP_M, lateral_margin_m=m)
+            for k in (0.0, steering_rad)
         )

@@ -87,6 +87,24 @@ def test_no_room_behind_means_turning_forward():
     assert route.guard.backward_room_m(world.pose, math.radians(30), 1.0) < 0.2
 
 
+def test_a_car_nosed_up_beside_a_box_can_still_back_away_from_it():
+    # a mapped obstacle inside the side margin beside the front corner (the car stopped
+    # next to a box) must not forbid backing up: backing away is what the car needs. Facing
+    # east at (3, 3): the footprint spans y 2.64..3.36, a box cell at y 3.45 beside the nose
+    lab = _known_west(6.0)
+    lab[34, 40:42] = OCCUPIED  # cells centred at y 3.45, x 4.05 and 4.15
+    world = _World(lab, Pose2D(3.0, 3.0, 0.0))
+    route, _ = _route(world)
+    route.guard.update(lab, GEO, world.pose, Pose2D(0.0, 0.0, 0.0))
+    assert route.guard.backward_room_m(world.pose, 0.0, 1.0) == pytest.approx(1.0)
+    # straight back slides the nose past it; at full lock left the nose swings right, away
+    assert route.guard.backward_room_m(world.pose, math.radians(30), 1.0) > 0.5
+    # but a cell inside the footprint itself still gives no room
+    lab[30, 40] = OCCUPIED
+    route.guard.update(lab, GEO, world.pose, Pose2D(0.0, 0.0, 0.0))
+    assert route.guard.backward_room_m(world.pose, 0.0, 1.0) == 0.0
+
+
 def test_it_stops_when_no_reachable_frontier_is_left():
     lab = _known_west(6.0)
     lab[:, 50] = OCCUPIED  # the frontier behind a wall: unreachable
