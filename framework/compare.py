@@ -168,6 +168,8 @@ def _config_facts(config: Any) -> dict[str, Any]:
         "fusion": getattr(fusion, "kind", None),
         "rule": getattr(fusion, "rule", None),
         "rasterizer": getattr(fusion, "rasterizer", None),
+        "inverse_model": getattr(fusion, "inverse_model", None),
+        "wheel_scale": "on" if getattr(fusion, "wheel_scale", None) is not None else "off",
         "decision": config.decision.kind,
         "seed": config.run.seed,
         "duration_s": config.run.duration_s,

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 import re
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from types import TracebackType
 
@@ -107,6 +107,10 @@ def map_path(name: str, leaf: str | None = None) -> str:
     ``<entity>`` = :func:`map_entity` of the fusion's map name ``name``."""
     base = f"{MAPS}/{map_entity(name)}"
     return base if leaf is None else f"{base}/{leaf}"
+
+
+def _same_pose(pose: Pose2D) -> Pose2D:
+    return pose
 
 
 def _name(name: str) -> str:
@@ -218,6 +222,10 @@ class Recorder:
         )
         self.enabled: bool = self.path is not None or spawn
         self.write_error: str | None = None
+        self.map_pose: Callable[[Pose2D], Pose2D] = _same_pose
+        """The frame things are drawn in over the map: a dead-reckoning pose into the global
+        map's frame (the runner sets the fusion's ``map_pose``; sensors that log their own
+        data, as the camera's snapshots, place them with it)."""
         self._rec: rr.RecordingStream | None = None
         self._map_names: list[str] = []
         self._series_named: set[str] = set()

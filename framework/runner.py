@@ -420,6 +420,7 @@ class Runner:
             self.rec.log_world(
                 world.outlines(), ground_truth_raster(world, self.asm.geometry), self.asm.geometry
             )
+        self.rec.map_pose = self.asm.fusion.map_pose
         for s in self.asm.sensors:
             mount = s.mounting()
             if mount is not None:

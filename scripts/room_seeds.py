@@ -42,8 +42,9 @@ def at_true_pose(data: dict) -> None:
 
 def one_seed(
     source: Path, seed: int, plugins, true_pose: bool = False
-) -> tuple[float, float, float]:
-    """``(accuracy, cross-entropy, wall recall)`` of the pipeline at ``source`` with ``seed``."""
+) -> tuple[float, float, float, str]:
+    """``(accuracy, cross-entropy, wall recall, calibration note)`` of the pipeline at
+    ``source`` with ``seed``."""
     data = yaml.safe_load(source.read_text())
     data["run"]["seed"] = seed
     if true_pose:
@@ -59,7 +60,18 @@ def one_seed(
     grid = asm.fusion.global_map
     labels = asm.decision.decide(grid)
     walls = wall_cells_reached(labels, ground_truth_raster(asm.world, asm.geometry), grid.observed)
-    return quality.accuracy_observed, quality.cross_entropy_observed, walls.fraction or 0.0
+    fraction = walls.fraction or 0.0
+    return quality.accuracy_observed, quality.cross_entropy_observed, fraction, _calibration(asm)
+
+
+def _calibration(asm) -> str:
+    """``wheel scale error drawn +x %, estimated +y %`` with ``fusion.wheel_scale``, else ''
+    (the drawn error is the simulated wheel encoder's ``scale``, the truth of the run)."""
+    estimate = getattr(asm.fusion, "estimate", None)
+    drawn = [s.scale - 1.0 for s in asm.sensors if hasattr(s, "scale")]
+    if estimate is None or not drawn:
+        return ""
+    return f"  wheel scale error drawn {drawn[0]:+.2%}, estimated {estimate:+.2%}"
 
 
 def main() -> None:
@@ -73,9 +85,12 @@ def main() -> None:
     where = " at the true pose" if true_pose else ""
     print(f"{name}{where}: seed, accuracy (observed), cross-entropy (observed), wall recall")
     for seed in range(n):
-        rows.append(one_seed(source, seed, plugins, true_pose))
-        acc, ce, walls = rows[-1]
-        print(f"  {seed:3d}  {acc:.4f}  {ce:.4f}  {100 * walls:5.1f} %", flush=True)
+        acc, ce, walls, note = one_seed(source, seed, plugins, true_pose)
+        rows.append((acc, ce, walls))
+        print(
+            f"  {seed:3d}  {acc:.4f}  {ce:.4f}  {100 * walls:5.1f} %{note}",
+            flush=True,
+        )
     acc, _, walls = (np.array(c) for c in zip(*rows, strict=True))
     print(
         f"accuracy {acc.min():.3f}-{acc.max():.3f} (median {np.median(acc):.3f}, bar 0.95); "

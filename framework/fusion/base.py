@@ -34,14 +34,18 @@ class WheelScaleConfig(BaseModel):
     def _some_candidates(self) -> WheelScaleConfig:
         if self.step > self.span:
             raise ValueError(f"wheel_scale: step {self.step} is larger than span {self.span}")
-        if len(self.errors()) > 201:
+        n = self.span / self.step  # counted before anything is built: a tiny step is an error
+        if not n <= 100.0 + 1e-9:
             raise ValueError(
-                f"wheel_scale: span / step gives {len(self.errors())} candidates (at most 201)"
+                f"wheel_scale: span {self.span} / step {self.step} gives more than 201 "
+                "candidates (at most 201)"
             )
         return self
 
     def errors(self) -> np.ndarray:
-        """The candidate scale errors ``e_k``, ascending, symmetric about 0 and holding 0."""
+        """The candidate scale errors ``e_k``, ascending, symmetric about 0 and holding 0:
+        ``k * step`` for ``|k| <= span / step`` (a span that is not a whole number of steps
+        ends at the last whole step)."""
         n = int(np.floor(self.span / self.step + 1e-9))
         return np.arange(-n, n + 1, dtype=np.float64) * self.step
 

@@ -21,12 +21,25 @@ every view, so the global map, the recording and the decision follow the best
 registration found so far. No ground truth is used: only the views and the odometry.
 
 The views are still registered by dead reckoning; what is estimated is one constant of
-the odometry, the wheel's scale. The ``K`` maps are bands of one stacked array (with
-padding rows between them that catch beams leaving a map), so each view is one kernel call
-for the maps and one for the evidence, whatever ``K``: about ``2 K`` times the cell updates
-of one map, and about 17 bytes per cell and candidate. Measured on the room (IR only,
-``scripts/room_seeds.py``), the least-conflict candidate is within 0.5 % of the drawn
-scale error on every seed tried; see the README.
+the odometry, the wheel's scale. The ``K`` maps are bands of one stacked array, so a view
+whose windows stay clear of the map's top and bottom rows for every candidate (the usual
+case: a sensor inside the map, looking at what is in it) is one kernel call for all the
+maps and one for all the evidence, whatever ``K``; a view near those edges, or from outside
+the map, is fused candidate by candidate, each band as a grid of its own, so every
+candidate's map is a ``global_grid``'s at its poses, clipped at the same edges (exactly,
+but for a reading that ends within about 1e-15 m of a cell boundary: the bands' shifted
+coordinates may round it into the neighbouring cell). It costs about ``2 K`` times the cell
+updates of one map and :data:`BYTES_PER_CELL` bytes per cell and candidate. Validated
+with the ``center_point`` rasterizer and the surface windows (README, "The room
+experiment"); with ``exhaustive`` seed 0's estimate is +1.25 % against the drawn +0.81 %.
+With two cores the maps are merged ``composed`` whatever ``two_core_merge`` says: summed
+increments would treat the candidates either side of the split differently. On the room
+(IR only; ``scripts/room_seeds.py`` prints the estimate beside the drawn error) the
+estimates lie within 0.44 % of the drawn errors over seeds 0-9.
+
+The candidates' tracks are built from the increments between views, whose heading change
+is wrapped to [-pi, pi): a vehicle turning half a turn or more between two views (not
+the case at any rate used here) would have that turn scaled with the wrong sign.
 """
 
 from __future__ import annotations
@@ -46,10 +59,14 @@ from framework.kernels._evidence import candidate_beams, flush_evidence
 from framework.observations import RangeObservation
 from framework.sensor_models import RangeSensorModel
 
+BYTES_PER_CELL = 26
+"""Bytes per cell and candidate: the map (float32 log-odds and a bool mask), the evidence
+scratch (the same) and the two float64 ledgers."""
+TWO_CORE_BYTES_PER_CELL = 12
+"""More with ``threads`` 2 or auto: the second core's private arrays (composed maps)."""
 MAX_BYTES = 1 << 31
-"""Bound of the calibration's arrays (about 17 bytes per cell and candidate: the stacked
-maps, their observed masks, the evidence scratch and the two ledgers): 2 GiB; a
-configuration needing more is refused at assembly."""
+"""Bound of the calibration's arrays: 2 GiB; a configuration needing more is refused at
+assembly."""
 
 EVIDENCE_CLAMP = 1e-9
 """P(occ) bounds of the scratch grid one view's evidence is written to (about +-20.7 in
@@ -135,7 +152,7 @@ class WheelScaleFusion(FusionStrategy):
     """``global_grid`` under ``K`` candidate wheel scale errors; publishes the global map
     of the least-conflict candidate (see the module docstring). ``estimate``: the current
     estimate of the scale error (fraction); ``chosen``: the published candidate's index in
-    ``errors``; ``grids``: every candidate's global map."""
+    ``errors``; ``grids``: every candidate's global map; ``conflict``: theirs so far."""
 
     kind = "wheel_scale"
     Config = FusionConfig
@@ -156,22 +173,45 @@ class WheelScaleFusion(FusionStrategy):
         self.errors = config.wheel_scale.errors()
         first = make_grid()
         geo = first.geometry
-        need = 17 * len(self.errors) * geo.width * geo.height
+        k, h = len(self.errors), geo.height
+        per_cell = BYTES_PER_CELL + (TWO_CORE_BYTES_PER_CELL if config.threads != 1 else 0)
+        need = per_cell * k * geo.width * h
         if need > MAX_BYTES:
             raise ValueError(
-                f"fusion.wheel_scale: {len(self.errors)} candidates on a {geo.width} x "
-                f"{geo.height} grid need about {need / 2**20:.0f} MiB (at most "
-                f"{MAX_BYTES / 2**20:.0f}); widen the step or narrow the span"
+                f"fusion.wheel_scale: {k} candidates on a {geo.width} x {h} grid need about "
+                f"{need / 2**20:.0f} MiB (at most {MAX_BYTES / 2**20:.0f}); widen the step or "
+                "narrow the span"
             )
-        self.grids = [first] + [make_grid() for _ in self.errors[1:]]
+        self.grids_geometry = geo
+        stacked = GridGeometry(geo.resolution_m, geo.width, k * h, geo.origin_x_m, geo.origin_y_m)
+        self._maps = OccupancyGrid(stacked, first.prior, first.clamp_min, first.clamp_max)
+        self._scratch = OccupancyGrid(stacked, 0.5, EVIDENCE_CLAMP, 1.0 - EVIDENCE_CLAMP)
+        self._scratch.log_odds[...] = 0.0
+        self._positive = np.zeros(stacked.shape)
+        self._negative = np.zeros(stacked.shape)
+        self.grids = [self._band(self._maps, i, first) for i in range(k)]
+        self._scratch_bands = [self._band(self._scratch, i) for i in range(k)]
         free = config.free_probability
         self._evidence_free = free if free is not None and 0.0 < free < 1.0 else 0.3
         self.trajectories = ScaledDeadReckoning(self.errors)
-        self.conflict = np.zeros(len(self.errors))
+        self.conflict = np.zeros(k)
         self.chosen = int(np.argmin(np.abs(self.errors)))
         self.estimate = 0.0
-        self.pad = -1
-        self._stack(0)
+        self.stacked_views = 0
+        self.views_one_by_one = 0
+
+    def _band(
+        self, stack: OccupancyGrid, i: int, like: OccupancyGrid | None = None
+    ) -> OccupancyGrid:
+        """Candidate ``i``'s rows of ``stack`` as a grid of its own: the map's geometry,
+        ``like``'s prior and clamps (default: the stack's), arrays that are views."""
+        geo = self.grids_geometry
+        ref = stack if like is None else like
+        grid = OccupancyGrid(geo, ref.prior, ref.clamp_min, ref.clamp_max)
+        rows = slice(i * geo.height, (i + 1) * geo.height)
+        grid.log_odds = stack.log_odds[rows]
+        grid.observed = stack.observed[rows]
+        return grid
 
     # -- FusionStrategy -----------------------------------------------------------------------
 
@@ -212,10 +252,9 @@ class WheelScaleFusion(FusionStrategy):
 
     def warm_up(self) -> None:
         z = np.zeros((2, 2), np.float32)
-        flush_evidence(z, z.copy(), z.copy(), np.zeros(1), 2, 1, 0, 2, 0, 2)
-        one = np.zeros((1, 3))
+        flush_evidence(z, np.zeros((2, 2)), np.zeros((2, 2)), np.zeros(1), 2, 1, 0, 2, 0, 2)
         candidate_beams(
-            one, np.zeros((1, 2)), np.zeros(1), np.ones(1), 1.0, 0.0, 0.0, 0.1,
+            np.zeros((1, 3)), np.zeros((1, 2)), np.zeros(1), np.ones(1), 1.0, 0.0, 0.0, 0.1,
             np.empty((1, 2)), np.empty(1), np.empty(4, np.int64),
         )  # fmt: skip
 
@@ -242,66 +281,55 @@ class WheelScaleFusion(FusionStrategy):
             win.bin_width_m,
         )  # fmt: skip: the view's own beams (vehicle frame), its windows checked once
         geo = self.grids[0].geometry
-        res = geo.resolution_m
+        res, h = geo.resolution_m, geo.height
         reach = view.window_start_m + view.n_bins * view.bin_width_m
-        reach_cells = int(np.ceil(max(float(reach.max()), 0.0) / res)) + 2
-        if reach_cells > self.pad:
-            self._stack(max(reach_cells, self.pad + self.pad // 2))
-        band = geo.height + self.pad
         k, n = len(self.errors), len(view)
         origins, angles, box = np.empty((k * n, 2)), np.empty(k * n), np.empty(4, np.int64)
         candidate_beams(
-            poses, view.origins_m, view.angles_rad, reach, band * res, geo.origin_x_m,
+            poses, view.origins_m, view.angles_rad, reach, h * res, geo.origin_x_m,
             geo.origin_y_m, res, origins, angles, box,
         )  # fmt: skip
-        batch = view.repeated(k, origins, angles)
-        updates = apply_beams(
-            self._maps, batch, rasterizer=cfg.rasterizer, rule=cfg.rule,
-            free_probability=cfg.free_p(), threads=cfg.threads, merge=cfg.two_core_merge,
-        )  # fmt: skip
         x0, x1, y0, y1 = (int(v) for v in box)
-        self._score(batch, band, y0, y1, max(x0, 0), min(x1, geo.width))
-        return updates // k
-
-    def _score(self, batch: BeamBatch, band: int, y0: int, y1: int, x0: int, x1: int) -> None:
-        """One view's evidence into the scratch and from there into the ledgers."""
-        cfg = self.config
-        apply_beams(
-            self._scratch, batch, rasterizer=cfg.rasterizer, rule="bayes",
-            free_probability=self._evidence_free,
-        )  # fmt: skip
-        if x0 < x1:
-            flush_evidence(
-                self._scratch.log_odds, self._positive, self._negative, self.conflict,
-                band, self.grids[0].geometry.height, y0, y1, x0, x1,
+        x0, x1 = max(x0, 0), min(x1, geo.width)
+        rule, free = cfg.rule, cfg.free_p()
+        if y0 >= 0 and y1 <= h:  # every window inside its band: one call for all
+            self.stacked_views += 1
+            batch = view.repeated(k, origins, angles)
+            updates = apply_beams(
+                self._maps, batch, rasterizer=cfg.rasterizer, rule=rule,
+                free_probability=free, threads=cfg.threads, merge="composed",
             )  # fmt: skip
-
-    def _stack(self, pad: int) -> None:
-        """(Re)build the stacked arrays with ``pad`` rows of padding above every band,
-        keeping what the maps and the ledgers hold; the candidates' grids are rebound to
-        their bands (the same grid objects)."""
-        first = self.grids[0]
-        geo = first.geometry
-        h, k = geo.height, len(self.errors)
-        band = h + pad
-        stacked = GridGeometry(
-            geo.resolution_m, geo.width, k * band, geo.origin_x_m, geo.origin_y_m
-        )
-        maps = OccupancyGrid(stacked, first.prior, first.clamp_min, first.clamp_max)
-        scratch = OccupancyGrid(stacked, 0.5, EVIDENCE_CLAMP, 1.0 - EVIDENCE_CLAMP)
-        scratch.log_odds[...] = 0.0
-        positive = np.zeros(stacked.shape, dtype=np.float32)
-        negative = np.zeros(stacked.shape, dtype=np.float32)
-        for i, grid in enumerate(self.grids):
-            rows = slice(i * band, i * band + h)
-            maps.log_odds[rows] = grid.log_odds
-            maps.observed[rows] = grid.observed
-            if self.pad >= 0:
-                old = slice(i * (h + self.pad), i * (h + self.pad) + h)
-                positive[rows] = self._positive[old]
-                negative[rows] = self._negative[old]
-            grid.log_odds = maps.log_odds[rows]
-            grid.observed = maps.observed[rows]
-        self._maps, self._scratch = maps, scratch
-        self._positive, self._negative = positive, negative
-        self.pad = pad
+            apply_beams(
+                self._scratch, batch, rasterizer=cfg.rasterizer, rule="bayes",
+                free_probability=self._evidence_free,
+            )  # fmt: skip
+            if x0 < x1:
+                flush_evidence(
+                    self._scratch.log_odds, self._positive, self._negative, self.conflict,
+                    h, h, y0, y1, x0, x1,
+                )  # fmt: skip
+            return updates // k
+        self.views_one_by_one += 1
+        updates = 0
+        y0, y1 = max(y0, 0), min(y1, h)
+        for i in range(k):
+            rows = slice(i * n, (i + 1) * n)
+            own = origins[rows].copy()
+            own[:, 1] -= i * h * res  # back into the map's own frame
+            batch = view.repeated(1, own, angles[rows])
+            updates += apply_beams(
+                self.grids[i], batch, rasterizer=cfg.rasterizer, rule=rule,
+                free_probability=free, threads=cfg.threads, merge="composed",
+            )  # fmt: skip
+            scratch = self._scratch_bands[i]
+            apply_beams(
+                scratch, batch, rasterizer=cfg.rasterizer, rule="bayes",
+                free_probability=self._evidence_free,
+            )  # fmt: skip
+            if x0 < x1 and y0 < y1:
+                band = slice(i * h, (i + 1) * h)
+                flush_evidence(
+                    scratch.log_odds, self._positive[band], self._negative[band],
+                    self.conflict[i : i + 1], h, h, y0, y1, x0, x1,
+                )  # fmt: skip
+        return updates // k

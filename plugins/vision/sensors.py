@@ -197,6 +197,7 @@ class StructuredLightRangeSensor(LogicalSensor):
         self._poses = PoseBuffer()
         self._pending: list[CameraFrame] = []
         self._stream: Any = None
+        self._map_pose: Any = None
         self.composites = 0
         c = config.composite
         self._groups = (
@@ -216,6 +217,8 @@ class StructuredLightRangeSensor(LogicalSensor):
         """Called by the runner with its recorder before the first step: snapshots go to
         its rerun stream (``recorder.stream``; None when not recording)."""
         self._stream = getattr(recorder, "stream", None)
+        # snapshots are drawn over the map: in its frame (the fusion may re-register views)
+        self._map_pose = getattr(recorder, "map_pose", None)
         if self._stream is not None and self.config.snapshot_every_n_frames is not None:
             log_pinhole(self._stream, self.name, self.camera)
 
@@ -227,6 +230,8 @@ class StructuredLightRangeSensor(LogicalSensor):
             if pose is None:  # older than every pose kept
                 self.context.drops.add(self.name, "snapshot_no_pose")
                 continue
+            if self._map_pose is not None:
+                pose = self._map_pose(pose)
             snap = Snapshot(frame.stamp_ns, frame.image, self.camera, pose)
             log_snapshot(self._stream, self.name, snap)
             if self._groups is not None:

@@ -45,8 +45,9 @@ def test_candidates_are_symmetric_about_zero_and_validated():
     assert len(WheelScaleConfig(span=0.02, step=0.005).errors()) == 9
     with pytest.raises(ValidationError, match="larger than span"):
         WheelScaleConfig(span=0.01, step=0.02)
-    with pytest.raises(ValidationError, match="candidates"):
-        WheelScaleConfig(span=0.2, step=0.0001)
+    for step in (0.0001, 1e-13, 1e-310):  # refused before anything is built
+        with pytest.raises(ValidationError, match="more than 201 candidates"):
+            WheelScaleConfig(span=0.2, step=step)
 
 
 def _compose(p: np.ndarray, d: np.ndarray) -> np.ndarray:
@@ -157,25 +158,36 @@ def _views(
     return out
 
 
-def test_every_candidate_map_is_a_plain_global_grid_on_its_own_track():
-    # candidate k's map equals a global_grid fed the same views at candidate k's poses, through
-    # the stacked bands and the padding's regrowth (short beams first, then long ones)
-    views = _views(7, 30, far=1.0) + _views(8, 30, far=6.0)
+def _against_plain(
+    views, **fusion
+) -> tuple[WheelScaleFusion, list[GlobalGridFusion], DropCounter, DropCounter]:
     drops = DropCounter()
-    ws = WheelScaleFusion(_config(), _factory(), MODELS, drops)
+    ws = WheelScaleFusion(_config(**fusion), _factory(), MODELS, drops)
     tracks = ScaledDeadReckoning(ws.errors)
     plain = [
-        GlobalGridFusion(GlobalGridConfig(kind="global_grid"), _factory(), MODELS, DropCounter())
+        GlobalGridFusion(
+            GlobalGridConfig(kind="global_grid", **fusion), _factory(), MODELS, DropCounter()
+        )
         for _ in ws.errors
     ]
     plain_drops = DropCounter()
     for obs, pose in views:
         ws.integrate(obs, pose)
         poses = tracks.advance(pose)
-        for k, fusion in enumerate(plain):
-            fusion.drops = plain_drops if k == 0 else DropCounter()
-            fusion.integrate(obs, Pose2D(*(float(v) for v in poses[k])))
-    assert ws.pad > 50  # grown for the 6 m beams
+        for k, fusion_k in enumerate(plain):
+            fusion_k.drops = plain_drops if k == 0 else DropCounter()
+            fusion_k.integrate(obs, Pose2D(*(float(v) for v in poses[k])))
+    return ws, plain, drops, plain_drops
+
+
+@pytest.mark.parametrize("rule", ["bayes", "thesis"])
+def test_every_candidate_map_is_a_plain_global_grid_on_its_own_track(rule):
+    # candidate k's map equals a global_grid fed the same views at candidate k's poses: views
+    # in the middle go through the stacked bands, views near the top and bottom edges (and
+    # the long beams leave the map there) candidate by candidate, clipped as a plain grid is
+    views = _views(7, 30, far=1.0) + _views(8, 30, far=6.0)
+    ws, plain, drops, plain_drops = _against_plain(views, rule=rule)
+    assert ws.stacked_views > 5 and ws.views_one_by_one > 5
     for k, fusion in enumerate(plain):
         assert np.array_equal(ws.grids[k].observed, fusion.global_map.observed)
         assert np.allclose(ws.grids[k].log_odds, fusion.global_map.log_odds, atol=1e-5)
@@ -183,11 +195,52 @@ def test_every_candidate_map_is_a_plain_global_grid_on_its_own_track():
     assert drops.by_reason() == plain_drops.by_reason() and drops.total > 0  # counted once
 
 
+def _conflict_by_brute_force(views, errors) -> np.ndarray:
+    """Each candidate's conflict from plain grids: per view, the bayes evidence of the view
+    alone (an unclamped grid from 0), positive and negative summed apart per cell."""
+    tracks = ScaledDeadReckoning(errors)
+    pos = np.zeros((len(errors), *GEO.shape))
+    neg = np.zeros_like(pos)
+    cfg = GlobalGridConfig(kind="global_grid", free_probability=0.3)
+    for obs, pose in views:
+        poses = tracks.advance(pose)
+        for k in range(len(errors)):
+            one = GlobalGridFusion(
+                cfg, lambda: OccupancyGrid(GEO, 0.5, 1e-9, 1 - 1e-9), MODELS, DropCounter()
+            )
+            one.integrate(obs, Pose2D(*(float(v) for v in poses[k])))
+            d = one.global_map.log_odds.astype(np.float64)
+            pos[k] += np.maximum(d, 0)
+            neg[k] -= np.minimum(d, 0)
+    return np.minimum(pos, neg).sum(axis=(1, 2))
+
+
+def test_sensors_outside_the_map_leave_other_candidates_alone():
+    # a sensor 2.5 m below the map looking away from it, and a vehicle whose rear sensor is
+    # off the map: a plain grid writes nothing there, nor may any candidate (into its own
+    # band or a neighbour's); the ledgers match a brute-force sum over plain grids
+    below = RangeObservation(0, "r", np.array([[0.0, -0.6]]), np.array([-math.pi / 2]),
+                             np.array([2.0]), np.array([True]))  # fmt: skip
+    # (no reading ends exactly on a cell boundary: there the bands' shifted coordinates may
+    # round the other way, as the module docstring says)
+    views = [
+        (below, Pose2D(4.03, -2.01, 0.0)),
+        (RangeObservation(100_000_000, "r", np.array([[-0.6, 0.0]]), np.array([math.pi]),
+                          np.array([1.03]), np.array([True])), Pose2D(4.03, 6.87, math.pi / 2)),
+    ] + _views(9, 20, far=4.0)  # fmt: skip
+    ws, plain, _, _ = _against_plain(views)
+    for k, fusion in enumerate(plain):
+        assert np.array_equal(ws.grids[k].observed, fusion.global_map.observed), k
+        assert np.allclose(ws.grids[k].log_odds, fusion.global_map.log_odds, atol=1e-5), k
+    want = _conflict_by_brute_force(views, ws.errors)
+    assert np.allclose(ws.conflict, want, rtol=1e-6, atol=1e-6)
+
+
 def test_wheel_scale_needs_global_grid_and_bounded_memory():
     pool = OpinionPoolConfig(kind="opinion_pool", wheel_scale={})
     with pytest.raises(ValueError, match="needs kind: global_grid"):
         WheelScaleFusion(pool, _factory(), MODELS, DropCounter())
-    big = lambda: OccupancyGrid(GridGeometry(0.1, 3300, 3300))  # noqa: E731  13 x 17 B x 10.9 M
+    big = lambda: OccupancyGrid(GridGeometry(0.1, 2600, 2600))  # noqa: E731  13 x 26 B x 6.8 M
     with pytest.raises(ValueError, match="MiB"):
         WheelScaleFusion(_config(), big, MODELS, DropCounter())
 

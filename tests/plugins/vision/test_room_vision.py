@@ -98,3 +98,32 @@ def test_the_range_sensor_reads_its_rig_only_through_the_path_policy(tmp_path) -
     sensor = StructuredLightRangeSensor(cfg, context)  # written.yaml itself does not exist
     assert asked == [("written.yaml", "rig")]
     assert sensor.triangulator.min_range_m == 0.4
+
+
+def test_snapshots_are_placed_in_the_map_frame(plugins, tmp_path, monkeypatch) -> None:
+    # the snapshots go where the recording draws the vehicle: the dead-reckoning pose through
+    # the fusion's map_pose (with fusion.wheel_scale, the published candidate's track). A
+    # map_pose that shifts every pose 1 m east shows in every snapshot's vehicle pose
+    import plugins.vision.sensors as vision_sensors
+    from framework.geometry import Pose2D
+
+    snaps = []
+    original = vision_sensors.log_snapshot
+
+    def capture(stream, sensor, snap):
+        snaps.append((snap, asm.vehicle.true_pose(snap.stamp_ns)))
+        original(stream, sensor, snap)
+
+    monkeypatch.setattr(vision_sensors, "log_snapshot", capture)
+    path = _short(tmp_path, "room_vision", 3.0)
+    asm = assemble(load_pipeline(path, plugins.registry), plugins.registry, path)
+    asm.fusion.map_pose = lambda p: Pose2D(p.x + 1.0, p.y, p.theta)  # type: ignore[method-assign]
+    rec = Recorder("test", path=tmp_path / "run.rrd")
+    try:
+        run_pipeline(asm, rec, progress=None)
+    finally:
+        rec.close()
+    assert len(snaps) == 3
+    for snap, true in snaps:
+        assert abs(snap.vehicle_pose.x - 1.0 - true.x) < 0.05  # odometry + 1 m, 3 s of drift
+        assert abs(snap.vehicle_pose.y - true.y) < 0.05
