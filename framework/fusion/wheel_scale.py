@@ -50,8 +50,7 @@ from typing import Any
 import numpy as np
 
 from framework.beam_update import BeamBatch, apply_beams
-from framework.blackboard import DropCounter
-from framework.fusion.base import FusionConfig, FusionStep, FusionStrategy, GridFactory
+from framework.fusion.base import FusionConfig, FusionStep, FusionStrategy
 from framework.fusion.global_grid import register_view, usable_beams, view_windows
 from framework.geometry import Pose2D
 from framework.grid import GridGeometry, OccupancyGrid
@@ -157,14 +156,10 @@ class WheelScaleFusion(FusionStrategy):
     kind = "wheel_scale"
     Config = FusionConfig
 
-    def __init__(
-        self,
-        config: Any,
-        make_grid: GridFactory,
-        models: dict[str, RangeSensorModel],
-        drops: DropCounter,
-    ) -> None:
-        super().__init__(config, make_grid, models, drops)
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        """As every strategy's: ``(config, make_grid, models, drops)``."""
+        super().__init__(*args, **kwargs)
+        config, make_grid = self.config, self.make_grid
         if config.kind != "global_grid":
             raise ValueError(
                 f"fusion.wheel_scale needs kind: global_grid (got {config.kind!r}): the "
