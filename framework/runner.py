@@ -21,6 +21,7 @@ from framework.beam_update import warm_up
 from framework.blackboard import Blackboard, DropReason
 from framework.boundary import Boundary
 from framework.clock import SimulatedClock, WallClock
+from framework.fusion.global_grid import view_windows
 from framework.geometry import Pose2D
 from framework.grid import OccupancyGrid
 from framework.health import MOVING_SPEED_M_S, FaultPolicy, HealthMonitor
@@ -280,7 +281,8 @@ class Runner:
         if model is None or not valid.any():
             return
         geo = self.asm.geometry
-        win = model.windows(np.asarray(obs.ranges_m)[valid])
+        # the windows the fusion used (the surface windows too, with inverse_model: surface)
+        win = view_windows(model, np.asarray(obs.ranges_m)[valid], self.asm.config.fusion)
         cells, masses = window_cells(
             geo, origins[valid], angles[valid], win.window_start_m, win.masses, win.n_bins,
             win.bin_width_m, self.asm.config.fusion.rasterizer,

@@ -149,3 +149,44 @@ def test_objects_are_the_summarys_objects(global_grid) -> None:
     assert frames.shape == (3 * len(outline), 2, 3)
     height = 0.5
     assert set(np.round(frames[..., 2], 6).ravel()) == {0.0, height}
+
+
+@pytest.mark.parametrize(("name", "surface"), [("room", True), ("room_thesis", False)])
+def test_the_recorded_windows_are_the_ones_fused(plugins, tmp_path, monkeypatch, name, surface):
+    # room.yaml fuses the surface windows (each ends right after its reading's bin): the pdf
+    # cells recorded beside each view are those windows, not Appendix A's whole ones
+    import framework.runner as runner_module
+
+    seen = []
+    original = runner_module.window_cells
+
+    def capture(geo, origins, angles, starts, masses, n_bins, q, rasterizer):
+        seen.append((np.asarray(starts) + np.asarray(n_bins) * q, q))
+        return original(geo, origins, angles, starts, masses, n_bins, q, rasterizer)
+
+    monkeypatch.setattr(runner_module, "window_cells", capture)
+    ranges = []
+    original_view = Recorder.log_sensor_view
+
+    def log_view(self, source, origins, angles, ranges_m, valid):
+        ranges.append(np.asarray(ranges_m)[np.asarray(valid, dtype=bool)])
+        return original_view(self, source, origins, angles, ranges_m, valid)
+
+    monkeypatch.setattr(Recorder, "log_sensor_view", log_view)
+    text = (PIPELINES / f"{name}.yaml").read_text()
+    text = text.replace("world: worlds/", f"world: {PIPELINES}/worlds/")
+    text = re.sub(r"duration_s: [0-9.]+", "duration_s: 3.0", text)
+    path = tmp_path / f"{name}.yaml"
+    path.write_text(text)
+    rec = Recorder("t", path=tmp_path / "w.rrd")
+    try:
+        Runner(assemble(load_pipeline(path, plugins.registry), plugins.registry, path), rec,
+               progress=None).run()  # fmt: skip
+    finally:
+        rec.close()
+    assert len(seen) == len(ranges) > 5
+    beyond = np.concatenate([end - (r + q) for (end, q), r in zip(seen, ranges, strict=True)])
+    if surface:
+        assert beyond.max() < 1e-9  # no window reaches past its reading's bin
+    else:
+        assert beyond.max() > 0.1  # the thesis's windows go on behind the reading
