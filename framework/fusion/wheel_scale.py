@@ -13,7 +13,9 @@ candidate scale errors ``e_k`` (spread over ``[-span, +span]`` at ``step``) at o
 into its own global map, registered on the odometry's increments divided by ``1 + e_k``
 (:class:`ScaledDeadReckoning`). Each candidate also keeps the evidence its views put in
 every cell, the positive and the negative log-odds increments apart (its ledgers, filled
-by :func:`framework.kernels._evidence.flush_evidence`); its **conflict** is
+by :func:`framework.kernels._evidence.flush_evidence`; each update's evidence clipped as
+the maps' updates are, at the grid's clamp probabilities, so a reading the model is
+certain of weighs what it can do to a map); its **conflict** is
 ``sum over cells of min(positive, negative)``: evidence the candidate's
 own views contradict. The published maps are those of the candidate of least conflict
 (:func:`least_conflict`, smoothed by a parabola through its neighbours), re-chosen at
@@ -25,17 +27,20 @@ the odometry, the wheel's scale. The ``K`` maps are bands of one stacked array, 
 whose windows stay clear of the map's top and bottom rows for every candidate (the usual
 case: a sensor inside the map, looking at what is in it) is one kernel call for all the
 maps and one for all the evidence, whatever ``K``; a view near those edges, or from outside
-the map, is fused candidate by candidate, each band as a grid of its own, so every
-candidate's map is a ``global_grid``'s at its poses, clipped at the same edges (exactly,
-but for a reading that ends within about 1e-15 m of a cell boundary: the bands' shifted
-coordinates may round it into the neighbouring cell). It costs about ``2 K`` times the cell
-updates of one map and :data:`BYTES_PER_CELL` bytes per cell and candidate. Validated
-with the ``center_point`` rasterizer and the surface windows (README, "The room
-experiment"); with ``exhaustive`` seed 0's estimate is +1.25 % against the drawn +0.81 %.
-With two cores the maps are merged ``composed`` whatever ``two_core_merge`` says: summed
-increments would treat the candidates either side of the split differently. On the room
-(IR only; ``scripts/room_seeds.py`` prints the estimate beside the drawn error) the
-estimates lie within 0.44 % of the drawn errors over seeds 0-9.
+the map, is fused candidate by candidate, each band as a grid of its own. Either way every
+candidate's map is a ``global_grid``'s at its poses, clipped at the same edges: exactly,
+but where the bands' shifted coordinates round the other way, for a reading that ends
+within about 1e-15 m of a cell boundary or a beam that runs exactly along a grid line (a
+beam origin on a row boundary at heading 0 can land in the neighbouring row). It costs
+about ``2 K`` times the cell updates of one map and :data:`BYTES_PER_CELL` bytes per cell
+and candidate.
+
+Validated with the ``center_point`` rasterizer and the surface windows (README, "The room
+experiment"; ``scripts/room_seeds.py`` prints each seed's estimate beside the drawn
+error). With two cores the maps are merged ``composed`` whatever ``two_core_merge`` says:
+summed increments would treat the candidates either side of the split differently.
+Navigation reads the published map, so its frame moves (by centimetres) when the
+published candidate changes.
 
 The candidates' tracks are built from the increments between views, whose heading change
 is wrapped to [-pi, pi): a vehicle turning half a turn or more between two views (not
@@ -61,15 +66,12 @@ from framework.sensor_models import RangeSensorModel
 BYTES_PER_CELL = 26
 """Bytes per cell and candidate: the map (float32 log-odds and a bool mask), the evidence
 scratch (the same) and the two float64 ledgers."""
-TWO_CORE_BYTES_PER_CELL = 12
-"""More with ``threads`` 2 or auto: the second core's private arrays (composed maps)."""
+TWO_CORE_BYTES_PER_CELL = 13
+"""More with ``threads`` 2 or auto: the second core's private arrays (composed maps, float32
+and a bool mask, per stacked cell)."""
 MAX_BYTES = 1 << 31
 """Bound of the calibration's arrays: 2 GiB; a configuration needing more is refused at
 assembly."""
-
-EVIDENCE_CLAMP = 1e-9
-"""P(occ) bounds of the scratch grid one view's evidence is written to (about +-20.7 in
-log-odds): far beyond what one view puts in a cell, so the increments are not clamped."""
 
 
 class ScaledDeadReckoning:
@@ -180,7 +182,9 @@ class WheelScaleFusion(FusionStrategy):
         self.grids_geometry = geo
         stacked = GridGeometry(geo.resolution_m, geo.width, k * h, geo.origin_x_m, geo.origin_y_m)
         self._maps = OccupancyGrid(stacked, first.prior, first.clamp_min, first.clamp_max)
-        self._scratch = OccupancyGrid(stacked, 0.5, EVIDENCE_CLAMP, 1.0 - EVIDENCE_CLAMP)
+        # the evidence clipped as the maps' updates are (the grid's clamp probabilities): a
+        # reading the model is certain of weighs what it can do to a map, no more
+        self._scratch = OccupancyGrid(stacked, 0.5, first.clamp_min, first.clamp_max)
         self._scratch.log_odds[...] = 0.0
         self._positive = np.zeros(stacked.shape)
         self._negative = np.zeros(stacked.shape)

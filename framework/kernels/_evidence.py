@@ -1,11 +1,11 @@
-"""Kernel of the wheel-scale calibration's conflict ledger (:mod:`framework.fusion.wheel_scale`).
+"""Kernels of the wheel-scale calibration (:mod:`framework.fusion.wheel_scale`).
 
 :func:`candidate_beams` lays one view's beams out for ``K`` candidate poses at once, each
-candidate's in its band. The view's log-odds evidence is then written, for all ``K``, into a
-scratch grid of ``K`` stacked bands (rows ``k * band`` to ``k * band + height`` are candidate
-``k``'s cells, the ``band - height`` rows above them padding that catches beams leaving the
-map). :func:`flush_evidence` moves it into the candidates' ledgers over one box and zeroes
-the scratch there, in one pass with no temporary arrays.
+candidate's shifted into its band of the stacked grids (rows ``k * band`` to
+``k * band + height``), and finds the box of cells they can reach. The view's log-odds
+evidence is then written, for all ``K``, into a scratch grid of the same bands;
+:func:`flush_evidence` moves it into the candidates' float64 ledgers over the box and
+zeroes the scratch there, in one pass with no temporary arrays.
 """
 
 from __future__ import annotations
@@ -28,14 +28,15 @@ def flush_evidence(
     x1: int,
 ) -> None:  # pragma: no cover - compiled
     """For every candidate ``k`` and every cell of rows ``y0:y1``, columns ``x0:x1`` of its
-    band (rows relative to the band's first; they may reach below it into the padding of
-    band ``k - 1`` and above ``height`` into its own): add the scratch's evidence ``d`` to
+    band (rows relative to the band's first): add the scratch's evidence ``d`` to
     ``positive`` (``d > 0``) or ``negative`` (``-d``, ``d < 0``) for cells of the map
-    (``0 <= row < height``), update ``conflict[k]`` by the change of
-    ``min(positive, negative)``, and zero the scratch (padding cells too).
+    (``0 <= row < height``; with ``band > height`` the rows between are not the map's and
+    are only zeroed), update ``conflict[k]`` by the change of ``min(positive, negative)``,
+    and zero the scratch.
 
-    ``scratch``, ``positive`` and ``negative`` are float32 ``(K * band, width)``;
-    ``conflict`` is float64 ``(K,)``; ``x0:x1`` lies within the width."""
+    ``scratch`` is float32, ``positive`` and ``negative`` float64, all
+    ``(K * band, width)``; ``conflict`` is float64 ``(K,)``; ``x0:x1`` lies within the
+    width."""
     rows = scratch.shape[0]
     for k in range(conflict.shape[0]):
         base = k * band

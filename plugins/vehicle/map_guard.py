@@ -79,11 +79,13 @@ class MapGuard:
         obstacle already within the side margin at the start (the car nosed up beside a
         box) is tested against the footprint itself, as the reflex does: backing away from
         it is what the car needs."""
-        m = self.margin_m + self._half_cell
+        h = self._half_cell
         x0, x1, y0, y1 = self.rect
-        rect = (x0 - m, x1, y0, y1)
+        rect = (x0 - self.margin_m - h, x1 + h, y0 - h, y1 + h)  # each cell as its centre
         local = to_vehicle(pose, self.points)
         return min(
-            free_travel_m(local, rect, self._kappa(k), -max_m, STEP_M, lateral_margin_m=m)
+            free_travel_m(
+                local, rect, self._kappa(k), -max_m, STEP_M, lateral_margin_m=self.margin_m
+            )
             for k in (0.0, steering_rad)
         )

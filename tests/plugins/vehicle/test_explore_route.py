@@ -99,6 +99,13 @@ def test_a_car_nosed_up_beside_a_box_can_still_back_away_from_it():
     assert route.guard.backward_room_m(world.pose, 0.0, 1.0) == pytest.approx(1.0)
     # straight back slides the nose past it; at full lock left the nose swings right, away
     assert route.guard.backward_room_m(world.pose, math.radians(30), 1.0) > 0.5
+    # a cell beside the body (0.95 m ahead of the axle, 9 cm off the side): backing at full
+    # lock right swings the body left into it, so (almost) no room; at full lock left, away
+    side = _known_west(6.0)
+    side[34, 39] = OCCUPIED  # centred at (3.95, 3.45)
+    route.guard.update(side, GEO, world.pose, Pose2D(0.0, 0.0, 0.0))
+    assert route.guard.backward_room_m(world.pose, math.radians(-30), 1.0) < 0.1
+    assert route.guard.backward_room_m(world.pose, math.radians(30), 1.0) == pytest.approx(1.0)
     # but a cell inside the footprint itself still gives no room
     lab[30, 40] = OCCUPIED
     route.guard.update(lab, GEO, world.pose, Pose2D(0.0, 0.0, 0.0))
