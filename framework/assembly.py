@@ -15,6 +15,7 @@ from framework.config.paths import PathNotAllowed, PathPolicy
 from framework.config.pipeline import PipelineBase
 from framework.decisions import DecisionRule
 from framework.fusion.base import FusionStrategy
+from framework.fusion.wheel_scale import WheelScaleFusion
 from framework.grid import GridGeometry, OccupancyGrid
 from framework.registry import Registry
 from framework.sensor_models import RangeSensorModel
@@ -87,8 +88,6 @@ def assemble(
     if config.fusion.wheel_scale is None:
         fusion = fusion_cls(config.fusion, make_grid, models, drops)
     else:
-        from framework.fusion.wheel_scale import WheelScaleFusion
-
         try:
             fusion = WheelScaleFusion(config.fusion, make_grid, models, drops)
         except ValueError as exc:

@@ -28,8 +28,9 @@ whose windows stay clear of the map's top and bottom rows for every candidate (t
 case: a sensor inside the map, looking at what is in it) is one kernel call for all the
 maps and one for all the evidence, whatever ``K``; a view near those edges, or from outside
 the map, is fused candidate by candidate, each band as a grid of its own. Either way every
-candidate's map is a ``global_grid``'s at its poses, clipped at the same edges: exactly,
-but where the bands' shifted coordinates round the other way, for a reading that ends
+candidate's map is a ``global_grid``'s at its poses, clipped at the same edges: exactly
+(candidate by candidate, always), but where the stacked bands' shifted coordinates round
+the other way, for a reading that ends
 within about 1e-15 m of a cell boundary or a beam that runs exactly along a grid line (a
 beam origin on a row boundary at heading 0 can land in the neighbouring row). It costs
 about ``2 K`` times the cell updates of one map and :data:`BYTES_PER_CELL` bytes per cell
@@ -179,7 +180,7 @@ class WheelScaleFusion(FusionStrategy):
                 f"{need / 2**20:.0f} MiB (at most {MAX_BYTES / 2**20:.0f}); widen the step or "
                 "narrow the span"
             )
-        self.grids_geometry = geo
+        self.geometry = geo
         stacked = GridGeometry(geo.resolution_m, geo.width, k * h, geo.origin_x_m, geo.origin_y_m)
         self._maps = OccupancyGrid(stacked, first.prior, first.clamp_min, first.clamp_max)
         # the evidence clipped as the maps' updates are (the grid's clamp probabilities): a
@@ -204,7 +205,7 @@ class WheelScaleFusion(FusionStrategy):
     ) -> OccupancyGrid:
         """Candidate ``i``'s rows of ``stack`` as a grid of its own: the map's geometry,
         ``like``'s prior and clamps (default: the stack's), arrays that are views."""
-        geo = self.grids_geometry
+        geo = self.geometry
         ref = stack if like is None else like
         grid = OccupancyGrid(geo, ref.prior, ref.clamp_min, ref.clamp_max)
         rows = slice(i * geo.height, (i + 1) * geo.height)
@@ -253,7 +254,7 @@ class WheelScaleFusion(FusionStrategy):
         z = np.zeros((2, 2), np.float32)
         flush_evidence(z, np.zeros((2, 2)), np.zeros((2, 2)), np.zeros(1), 2, 1, 0, 2, 0, 2)
         candidate_beams(
-            np.zeros((1, 3)), np.zeros((1, 2)), np.zeros(1), np.ones(1), 1.0, 0.0, 0.0, 0.1,
+            np.zeros((1, 3)), np.zeros((1, 2)), np.zeros(1), np.ones(1), 0.0, 0.0, 0.1,
             np.empty((1, 2)), np.empty(1), np.empty(4, np.int64),
         )  # fmt: skip
 
@@ -285,15 +286,17 @@ class WheelScaleFusion(FusionStrategy):
         k, n = len(self.errors), len(view)
         origins, angles, box = np.empty((k * n, 2)), np.empty(k * n), np.empty(4, np.int64)
         candidate_beams(
-            poses, view.origins_m, view.angles_rad, reach, h * res, geo.origin_x_m,
-            geo.origin_y_m, res, origins, angles, box,
+            poses, view.origins_m, view.angles_rad, reach, geo.origin_x_m, geo.origin_y_m,
+            res, origins, angles, box,
         )  # fmt: skip
         x0, x1, y0, y1 = (int(v) for v in box)
         x0, x1 = max(x0, 0), min(x1, geo.width)
         rule, free = cfg.rule, cfg.free_p()
         if y0 >= 0 and y1 <= h:  # every window inside its band: one call for all
             self.stacked_views += 1
-            batch = view.repeated(k, origins, angles)
+            stacked = origins.copy()
+            stacked[:, 1] += np.repeat(np.arange(k) * (h * res), n)  # into each band
+            batch = view.repeated(k, stacked, angles)
             updates = apply_beams(
                 self._maps, batch, rasterizer=cfg.rasterizer, rule=rule,
                 free_probability=free, threads=cfg.threads, merge="composed",
@@ -313,9 +316,7 @@ class WheelScaleFusion(FusionStrategy):
         y0, y1 = max(y0, 0), min(y1, h)
         for i in range(k):
             rows = slice(i * n, (i + 1) * n)
-            own = origins[rows].copy()
-            own[:, 1] -= i * h * res  # back into the map's own frame
-            batch = view.repeated(1, own, angles[rows])
+            batch = view.repeated(1, origins[rows], angles[rows])
             updates += apply_beams(
                 self.grids[i], batch, rasterizer=cfg.rasterizer, rule=rule,
                 free_probability=free, threads=cfg.threads, merge="composed",

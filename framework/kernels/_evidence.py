@@ -1,8 +1,9 @@
 """Kernels of the wheel-scale calibration (:mod:`framework.fusion.wheel_scale`).
 
 :func:`candidate_beams` lays one view's beams out for ``K`` candidate poses at once, each
-candidate's shifted into its band of the stacked grids (rows ``k * band`` to
-``k * band + height``), and finds the box of cells they can reach. The view's log-odds
+candidate's in the map's own frame, and finds the box of cells they can reach (the caller
+shifts them into the candidates' bands of the stacked grids, rows ``k * band`` to
+``k * band + height``, when they fit). The view's log-odds
 evidence is then written, for all ``K``, into a scratch grid of the same bands;
 :func:`flush_evidence` moves it into the candidates' float64 ledgers over the box and
 zeroes the scratch there, in one pass with no temporary arrays.
@@ -71,7 +72,6 @@ def candidate_beams(
     local: np.ndarray,
     angles: np.ndarray,
     reach: np.ndarray,
-    band_m: float,
     origin_x: float,
     origin_y: float,
     res: float,
@@ -80,9 +80,9 @@ def candidate_beams(
     box: np.ndarray,
 ) -> None:  # pragma: no cover - compiled
     """The world-frame beams of one view for every candidate pose: beam ``k * n + i`` starts
-    at ``poses[k]`` composed with ``local[i]`` (vehicle frame, m), shifted up by
-    ``k * band_m`` (its candidate's band), heading ``poses[k, 2] + angles[i]``.
-    ``box`` (int64, 4) gets the cells the beams can reach, unshifted, over all candidates:
+    at ``poses[k]`` composed with ``local[i]`` (vehicle frame, m), heading
+    ``poses[k, 2] + angles[i]``. ``box`` (int64, 4) gets the cells the beams can reach over
+    all candidates:
     ``x0, x1, y0, y1`` with ``x1``, ``y1`` exclusive and a cell of margin (``reach[i]``:
     beam ``i``'s window end, m), not clipped to any grid."""
     n = local.shape[0]
@@ -91,7 +91,6 @@ def candidate_beams(
     for k in range(poses.shape[0]):
         px, py, th = poses[k, 0], poses[k, 1], poses[k, 2]
         c, s = np.cos(th), np.sin(th)
-        shift = k * band_m
         for i in range(n):
             ox = px + c * local[i, 0] - s * local[i, 1]
             oy = py + s * local[i, 0] + c * local[i, 1]
@@ -100,7 +99,7 @@ def candidate_beams(
             ey = oy + reach[i] * np.sin(a)
             j = k * n + i
             out_origins[j, 0] = ox
-            out_origins[j, 1] = oy + shift
+            out_origins[j, 1] = oy
             out_angles[j] = a
             xmin = min(xmin, ox, ex)
             xmax = max(xmax, ox, ex)
