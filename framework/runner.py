@@ -282,7 +282,9 @@ class Runner:
             return
         geo = self.asm.geometry
         # the windows the fusion used (the surface windows too, with inverse_model: surface)
-        win = view_windows(model, np.asarray(obs.ranges_m)[valid], self.asm.config.fusion)
+        win = view_windows(
+            model, np.asarray(obs.ranges_m)[valid], self.asm.config.fusion, obs.source
+        )
         cells, masses = window_cells(
             geo, origins[valid], angles[valid], win.window_start_m, win.masses, win.n_bins,
             win.bin_width_m, self.asm.config.fusion.rasterizer,

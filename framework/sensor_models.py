@@ -145,6 +145,29 @@ class RangeSensorModel(ABC):
         masses /= np.where(total > 0.0, total, 1.0) ** renormalisation
         return BeamWindows(np.maximum(start + (skip + 0.5) * q, 0.0), masses, n, q)
 
+    def free_space_windows(self, ranges_m: np.ndarray, free_probability: float) -> BeamWindows:
+        """Windows that make readings evidence of free space only (``fusion.
+        occupied_max_range_m``): free up to where the reading's whole window (:meth:`windows`)
+        starts, no evidence in the window or behind it. Each is one bin of mass
+        ``free_probability`` ending at that start (the occupancy transform gives a window's
+        first bin ``p = 0.5 m + 0.5 m = m``, so under the bayes rule it is free like the
+        cells before it); a window that starts within a bin of the sensor keeps its bin at
+        the sensor.
+
+        Why: a reading far away places its surface no better than its window (Table 3.1:
+        std 7 mm at 1.5 m, 66 mm at 3 m, 219 mm at 4.8 m, against 0.1 m cells). Its occupied
+        evidence then lands in the cell behind a wall face as often as in the wall's own,
+        and the cell behind is never seen free again, while the free part of the readings
+        that overshoot clears the wall cell: a band of false occupied cells outside the walls
+        and false empty ones in them. The space well before the window is still free."""
+        r = np.asarray(ranges_m, dtype=np.float64).reshape(-1)
+        if not 0.0 <= free_probability < 0.5:
+            raise ValueError(f"free_probability must lie in [0, 0.5), got {free_probability}")
+        q = self.bin_width_m
+        start = np.maximum(self.windows(r).window_start_m - q, 0.0)
+        masses = np.full((len(r), 1), free_probability, dtype=np.float64)
+        return BeamWindows(start, masses, np.ones(len(r), dtype=np.int32), q)
+
     def windows(self, ranges_m: np.ndarray) -> BeamWindows:
         """Windows for a batch of readings (metres), zero-padded to the widest window.
 

@@ -9,7 +9,12 @@
 # - fusion.wheel_scale: the views are fused under 13 candidate wheel scale errors (-1.5 %
 #   to +1.5 %) and the global map of the candidate whose views contradict each other
 #   least is published (framework/fusion/wheel_scale.py): the odometry's one constant
-#   error, estimated from the IR views alone.
+#   error, estimated from the IR views alone;
+# - fusion.occupied_max_range_m {ir: 2.0}: readings beyond 2 m are fused as free space only,
+#   up to where their window starts (RangeSensorModel.free_space_windows). The emulator's
+#   range noise follows Table 3.1 (std 7 mm at 1.5 m, 27 mm at 2 m, 66 mm at 3 m, 219 mm at
+#   4.8 m; plugins/ir_pentax/emulator.py): beyond 2 m two std exceed half a 0.1 m cell, and
+#   a surface placed from there lands behind the wall face as often as on it.
 name: room
 description: "Car-like robot with the IR array and odometry in a furnished room (thesis 3.4.6)"
 world: worlds/room.yaml
@@ -48,6 +53,7 @@ fusion:
   rule: bayes
   inverse_model: surface      # the windows end at the reading's bin (see the header)
   wheel_scale: {}             # span 1.5 %, step 0.25 % (see the header)
+  occupied_max_range_m: {ir: 2.0}   # far readings: free space only (see the header)
 
 decision:
   kind: threshold

@@ -5,7 +5,7 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, ClassVar, Literal
+from typing import Annotated, Any, ClassVar, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
@@ -100,6 +100,14 @@ class FusionConfig(BaseModel):
         "and back the overshoot stays: a cell at the free clamp that a view then hits often "
         "can end occupied on one core and still free here, or the other way round).",
     )
+    occupied_max_range_m: dict[str, Annotated[float, Field(gt=0)]] = Field(
+        default_factory=dict,
+        description="Per range sensor (its name: metres): readings longer than this are "
+        "fused as free space only, free up to the start of their sensor-model window and "
+        "no evidence in or behind it (RangeSensorModel.free_space_windows): far readings "
+        "are too noisy to place a surface in a cell. The rule 'bayes' only. Empty: every "
+        "reading is evidence of both.",
+    )
 
     wheel_scale: WheelScaleConfig | None = Field(
         None,
@@ -114,6 +122,15 @@ class FusionConfig(BaseModel):
             raise ValueError(
                 "threads: 2 needs rule: bayes (the thesis rule reads each cell's prior, so a "
                 "view's beams cannot be split between cores); use threads: 1 or auto"
+            )
+        return self
+
+    @model_validator(mode="after")
+    def _free_only_needs_bayes(self) -> FusionConfig:
+        if self.occupied_max_range_m and self.rule != "bayes":
+            raise ValueError(
+                "occupied_max_range_m needs rule: bayes (the thesis rule normalises each "
+                "window's posterior, so a window of free space alone would come out occupied)"
             )
         return self
 
@@ -154,6 +171,12 @@ class FusionStrategy(ABC):
         self.make_grid = make_grid
         self.models = models
         self.drops = drops
+        unknown = sorted(set(getattr(config, "occupied_max_range_m", {})) - set(models))
+        if unknown:
+            raise ValueError(
+                f"fusion.occupied_max_range_m names {unknown}, which are not range sensors "
+                f"of this pipeline; valid choices: {sorted(models)}"
+            )
 
     @abstractmethod
     def integrate(self, obs: RangeObservation, pose: Pose2D) -> FusionStep:

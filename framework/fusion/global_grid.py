@@ -44,13 +44,28 @@ def usable_beams(obs: RangeObservation, drops: DropCounter) -> tuple[np.ndarray,
 
 
 def view_windows(
-    model: RangeSensorModel, ranges_m: np.ndarray, config: FusionConfig
+    model: RangeSensorModel, ranges_m: np.ndarray, config: FusionConfig, source: str
 ) -> BeamWindows:
-    """The windows fused for readings ``ranges_m`` (m): the sensor model's whole windows, or
-    with ``inverse_model: surface`` those cut at the surface."""
+    """The windows fused for readings ``ranges_m`` (m) of sensor ``source``: the sensor
+    model's whole windows, or with ``inverse_model: surface`` those cut at the surface; the
+    readings beyond the sensor's ``occupied_max_range_m`` as free space only."""
+    r = np.asarray(ranges_m, dtype=np.float64).reshape(-1)
     if config.inverse_model == "surface":
-        return model.surface_windows(ranges_m, config.surface_renormalisation)
-    return model.windows(ranges_m)
+        win = model.surface_windows(r, config.surface_renormalisation)
+    else:
+        win = model.windows(r)
+    limit = config.occupied_max_range_m.get(source)
+    if limit is None:
+        return win
+    far = r > limit
+    if not far.any():
+        return win
+    free = model.free_space_windows(r[far], config.free_p())
+    starts, masses, n_bins = win.window_start_m.copy(), win.masses.copy(), win.n_bins.copy()
+    starts[far], n_bins[far] = free.window_start_m, free.n_bins
+    masses[far] = 0.0
+    masses[far, 0] = free.masses[:, 0]
+    return BeamWindows(starts, masses, n_bins, win.bin_width_m)
 
 
 def update_with_view(
@@ -67,7 +82,7 @@ def update_with_view(
     origins, angles = register_view(obs, pose)
     if not valid.any():
         return FusionStep(0, 0, origins, angles)
-    win = view_windows(model, ranges[valid], config)
+    win = view_windows(model, ranges[valid], config, obs.source)
     batch = BeamBatch(
         origins_m=origins[valid],
         angles_rad=angles[valid],

@@ -271,7 +271,7 @@ class WheelScaleFusion(FusionStrategy):
         """Fuse one view into every candidate's map and its evidence into the ledgers;
         returns the cell updates of one candidate (the mean over them)."""
         cfg = self.config
-        win = view_windows(model, ranges[valid], cfg)
+        win = view_windows(model, ranges[valid], cfg, obs.source)
         view = BeamBatch(
             obs.origins_m[valid],
             obs.angles_rad[valid],

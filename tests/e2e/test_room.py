@@ -186,11 +186,25 @@ def test_the_room_with_default_noise_meets_both_map_bars(default_room):
 
 def test_the_wheel_scale_calibration_is_what_lifts_the_room_over_the_bars(tmp_path, plugins):
     # the same pipeline with the calibration off (plain dead reckoning): seed 0's 0.81 % wheel
-    # scale error smears the walls, and the map misses both bars
+    # scale error smears the walls, and the map misses the walls bar (the accuracy, 0.954,
+    # scrapes over its own: the far readings placing nothing, less is placed wrong)
     asm = _run(_variant(tmp_path, ROOM, "room_plain", fusion__wheel_scale=None), plugins).asm
     accuracy, walls = _map_bars(asm)
     print(f"\nroom without the calibration: accuracy {accuracy:.4f}, walls {walls:.3f}")
-    assert accuracy < 0.95 and walls < 0.80
+    assert walls < 0.80
+
+
+def test_far_readings_fused_as_free_space_only_lift_the_walls(tmp_path, plugins, default_room):
+    # fusion.occupied_max_range_m {ir: 2.0}: readings beyond 2 m (std 27 mm and growing,
+    # Table 3.1) place no surface; without it they blur the wall faces by a cell outwards
+    # and their free parts clear the walls' own cells
+    limited = _map_bars(default_room.asm)
+    asm = _run(
+        _variant(tmp_path, ROOM, "room_all_ranges", fusion__occupied_max_range_m={}), plugins
+    ).asm
+    every = _map_bars(asm)
+    print(f"\nroom: limit 2 m {limited}, every reading placing its surface {every}")
+    assert limited[0] > every[0] + 0.005 and limited[1] > every[1] + 0.05
 
 
 @pytest.fixture(scope="module")

@@ -195,6 +195,19 @@ def test_every_candidate_map_is_a_plain_global_grid_on_its_own_track(rule):
     assert drops.by_reason() == plain_drops.by_reason() and drops.total > 0  # counted once
 
 
+def test_candidate_maps_follow_the_free_only_limit_as_a_plain_grid_does():
+    # fusion.occupied_max_range_m: the stacked and the one-by-one paths fuse the far
+    # readings as free space only, as a plain global grid does
+    views = _views(7, 30, far=1.0) + _views(8, 30, far=6.0)
+    ws, plain, _, _ = _against_plain(views, occupied_max_range_m={"r": 1.5})
+    assert ws.stacked_views > 5 and ws.views_one_by_one > 5
+    for k, fusion in enumerate(plain):
+        assert np.array_equal(ws.grids[k].observed, fusion.global_map.observed)
+        assert np.allclose(ws.grids[k].log_odds, fusion.global_map.log_odds, atol=1e-5)
+    unlimited, _, _, _ = _against_plain(views)
+    assert not np.array_equal(unlimited.grids[0].observed, ws.grids[0].observed)
+
+
 def _conflict_by_brute_force(views, errors) -> np.ndarray:
     """Each candidate's conflict from plain grids: per view, the bayes evidence of the view
     alone (an unclamped grid from 0), positive and negative summed apart per cell."""
