@@ -1,8 +1,9 @@
 # The room experiment of room.yaml with the vehicle's true pose in place of dead reckoning:
 # the same vehicle, route, encoders and IR array (same seed, so the same raw data) and the
-# same surface windows, but every view is registered at the simulated true pose (so no
-# wheel-scale calibration either). The difference to room.yaml is what the odometry's drift
-# still costs the map after the calibration; to room_thesis.yaml, both departures.
+# same surface windows and far-reading limit, but every view is registered at the simulated
+# true pose (so no wheel-scale calibration either). The difference to room.yaml is what the
+# odometry's drift still costs the map after the calibration; to room_thesis.yaml, all three
+# departures.
 name: room_true_pose
 description: "The room experiment registered at the true pose (no dead-reckoning drift)"
 world: worlds/room.yaml
@@ -40,6 +41,7 @@ fusion:
   rasterizer: center_point
   rule: bayes
   inverse_model: surface      # as room.yaml
+  occupied_max_range_m: {ir: 2.0}   # as room.yaml: far readings free space only
 
 decision:
   kind: threshold

@@ -53,6 +53,7 @@ fusion:
   rule: bayes
   inverse_model: surface      # as room.yaml: the windows end at the reading's bin
   wheel_scale: {}             # as room.yaml: the wheel's scale calibrated by the views' conflict
+  occupied_max_range_m: {ir: 2.0}   # as room.yaml: far readings free space only
 
 decision:
   kind: threshold
