@@ -2,8 +2,12 @@
 # furnished room (thesis 3.4.6) knowing nothing, and drives to the nearest reachable
 # frontier of its own decided global map (plugins/vehicle/explore.py) until none is left
 # or the time limit; the reflex on the IR ranges (plugins/vehicle/avoidance.py) slows and
-# stops it before anything it sees. Sensors, fusion and decision as pipelines/room_thesis.yaml
-# (the thesis's windows, plain dead reckoning; see plugins/vehicle/README.md for why).
+# stops it before anything it sees. Each goal is a viewpoint: a cell the path arrives at with
+# the IR array aimed at the frontier, not the frontier itself (plugins/vehicle/frontiers.py).
+# Fusion as pipelines/room.yaml (the surface windows, the readings beyond 2 m as free space
+# only) but plain dead reckoning: the wheel-scale calibration, which the room's loop relies
+# on, estimates -1.5 % for seed 0's drawn +0.81 % on these routes (backing up, turning
+# short), and its map misses the accuracy bar (plugins/vehicle/README.md).
 # The plan, the goal, the frontier and the vehicle's path go to rerun under world/navigation.
 name: room_explore
 description: "Frontier-based exploration of the furnished room with IR avoidance (issue 9)"
@@ -24,7 +28,7 @@ vehicle:
     speed_m_s: 0.3
     lookahead_m: 0.8
     bounds_m: [9.4, 7.3, 15.6, 12.7]   # the room's inside: the door leads out into the world
-    time_limit_s: 120.0
+    time_limit_s: 240.0               # seeds 0-9 finish in 158-240 s (plugins/vehicle/README.md)
   avoidance:
     sensor: ir
     margin_m: 0.15
@@ -43,13 +47,15 @@ fusion:
   kind: global_grid
   rasterizer: center_point
   rule: bayes
+  inverse_model: surface            # as room.yaml
+  occupied_max_range_m: {ir: 2.0}   # as room.yaml: far readings free space only
 
 decision:
   kind: threshold
   threshold: 0.6
 
 run:
-  duration_s: 125.0
+  duration_s: 245.0
   seed: 0
 
 recording:

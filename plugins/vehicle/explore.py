@@ -10,7 +10,10 @@ path is done or the avoidance reflex has stopped the car, the route re-decides:
 2. the path cost from the vehicle's cell to every cell (:func:`~.frontiers.cost_to_go`);
 3. the frontier (:mod:`plugins.vehicle.frontiers`) minus the cells near goals already
    reached; the goal is kept while its frontier lasts, else the reachable frontier of least
-   path cost plus ``heading_cost_m_per_rad`` times the bearing to turn through is chosen;
+   path cost plus ``heading_cost_m_per_rad`` times the bearing to turn through is chosen,
+   its goal a *viewpoint* (``view_distance_m``): a cell the path arrives at with the IR
+   array aimed at the frontier and the front bumper clear, not the frontier itself (which
+   would put the nose where the sensors have not looked yet);
 4. :func:`~framework.planning.plan_path` to the goal, followed by pure pursuit
    (:class:`~plugins.vehicle.routes.PurePursuitRoute`).
 
@@ -19,7 +22,8 @@ starts behind it (the look-ahead point more than ``reverse_bearing_deg`` off the
 or the reflex has held it for ``stuck_s``, it backs up at the slowest level with the
 steering at full lock away from the goal, at most ``reverse_m`` and never into a cell the
 decided map holds occupied (the IR array does not look back). A goal given up on three
-times is treated as reached.
+times is treated as reached; so is one the reflex holds the car from with no room to back
+up (another goal may start with a turn the reflex lets through).
 
 Frames: the map is in the frame of the poses the views are registered at (odometry); the
 path is planned there and handed to pure pursuit in the simulation's frame through the
@@ -35,6 +39,7 @@ from typing import Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
+from framework.decisions import OCCUPIED
 from framework.geometry import Pose2D, wrap_angle
 from framework.grid import GridGeometry
 from framework.planning import CostMap, PlannerConfig, build_cost_map, plan_path
@@ -47,7 +52,15 @@ from plugins.vehicle.drive import (
     dac_output,
     speed_for_voltage,
 )
-from plugins.vehicle.frontiers import FrontierChoice, choose_frontier, cost_to_go, frontier_mask
+from plugins.vehicle.frontiers import (
+    FrontierChoice,
+    ViewReach,
+    approach_headings,
+    choose_frontier,
+    cost_and_parents,
+    frontier_mask,
+    viewpoints,
+)
 from plugins.vehicle.map_guard import MapGuard
 from plugins.vehicle.routes import PurePursuitRoute, RouteSource, WaypointsRouteConfig
 
@@ -79,6 +92,26 @@ class ExploreRouteConfig(BaseModel):
         ge=0,
         description="Score added per radian of bearing to a frontier, metres; "
         "null: the planner's least turning radius.",
+    )
+    view_distance_m: float | None = Field(
+        1.8,
+        gt=0,
+        description="Goals are viewpoints: the IR array aimed at a look cell this far ahead "
+        "of the rear axle, metres (the bumper is 1.1 m ahead); null: goals at the frontier.",
+    )
+    view_radius_m: float = Field(
+        0.6,
+        gt=0,
+        description="A viewpoint looks at the frontier cells this close to its look cell, metres.",
+    )
+    approach_steps: int = Field(
+        5, ge=1, description="The path's arrival heading: from this many cells back, cells."
+    )
+    min_goal_travel_m: float = Field(
+        0.6, ge=0, description="A viewpoint lies at least this far along the path, metres."
+    )
+    unseen_penalty_m: float = Field(
+        5.0, ge=0, description="Extra score of a frontier no viewpoint looks at, metres."
     )
     reverse_bearing_deg: float = Field(
         100.0, gt=0, le=180, description="Back up first when the path starts this far off."
@@ -221,7 +254,12 @@ class ExploreRoute(RouteSource):
         self._held_since = None
         self._give_up()
         self.follower = None
-        return self._start_reverse(pose, controller, "held by the reflex") or ["explore: held"]
+        backing = self._start_reverse(pose, controller, "held by the reflex")
+        if backing is not None:
+            return backing
+        self._reached(abandoned=True)  # no room behind: another goal, maybe a turn away
+        self._replan = True
+        return ["explore: held, no room behind: goal abandoned"]
 
     # -- planning -----------------------------------------------------------------------
     def _map_offset(self, pose: Pose2D) -> tuple[Pose2D, Pose2D]:
@@ -306,10 +344,10 @@ class ExploreRoute(RouteSource):
         if start is None:
             self.follower = None
             return self._start_reverse(pose, controller, "start in an obstacle") or []
-        g = cost_to_go(cm, start)
+        g, parent = cost_and_parents(cm, start)
         allowed = self._frontier_allowed(cm.geometry)
         frontier = frontier_mask(labels, allowed, self.config.min_frontier_cells)
-        choice = self._keep_or_choose(frontier, g, cm, map_pose)
+        choice = self._keep_or_choose(frontier, g, parent, labels, cm, map_pose)
         self._record(stamp_ns, frontier, cm)
         if choice is None:
             return self._finish(stamp_ns, controller, "no reachable frontier")
@@ -345,7 +383,13 @@ class ExploreRoute(RouteSource):
         return []
 
     def _keep_or_choose(
-        self, frontier: np.ndarray, g: np.ndarray, cm: CostMap, map_pose: Pose2D
+        self,
+        frontier: np.ndarray,
+        g: np.ndarray,
+        parent: np.ndarray,
+        labels: np.ndarray,
+        cm: CostMap,
+        map_pose: Pose2D,
     ) -> FrontierChoice | None:
         geo = cm.geometry
         cur = self.choice
@@ -356,9 +400,18 @@ class ExploreRoute(RouteSource):
                 return FrontierChoice(
                     cur.frontier, cur.goal, float(g[cur.goal[1], cur.goal[0]]), cur.score_m
                 )
+        c = self.config
+        view = None
+        if c.view_distance_m is not None:
+            heading = approach_headings(parent, map_pose.theta, c.approach_steps)
+            points = viewpoints(
+                g, heading, cm, labels == OCCUPIED, c.view_distance_m, self.rect[1],
+                c.min_goal_travel_m,
+            )  # fmt: skip
+            view = ViewReach(points, c.view_radius_m, c.unseen_penalty_m)
         return choose_frontier(
             frontier, g, geo, (map_pose.x, map_pose.y), map_pose.theta,
-            self.config.goal_radius_m, self.heading_cost,
+            c.goal_radius_m, self.heading_cost, view,
         )  # fmt: skip
 
     def _reached(self, abandoned: bool = False) -> None:

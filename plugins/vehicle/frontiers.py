@@ -11,6 +11,18 @@ report for that goal). A frontier cell is *reachable* if an allowed cell within
 ``goal_radius_m`` of it has a finite cost: the cells right at a wall's frontier are often
 inside the inflation, and the IR array sees the frontier from there anyway. The goal for a
 frontier is the cheapest such cell.
+
+*Viewpoints* (:func:`viewpoints`): the planner plans the rear axle, 1.1 m behind the front
+bumper, and the IR array looks ahead of the bumper, so a goal at the frontier itself has
+the car's nose past it, in the wall behind it as often as not, and the front sensors never
+aimed at it. A viewpoint is a reachable cell together with the heading the cheapest path
+arrives in (the direction from the cell ``approach_steps`` cells back along that path);
+from it the array is aimed at the *look cell* ``view_distance_m`` ahead; the cells out to
+``body_m`` ahead (the front bumper) must be allowed, and none beyond out to the look cell
+decided occupied (the beams' line of sight). With viewpoints, a frontier cell
+is reached from the cheapest viewpoint whose look cell lies within ``view_radius_m`` of
+it; a frontier no viewpoint looks at is reached as above at ``unseen_penalty_m`` extra, so
+it is still a goal, only the last.
 """
 
 from __future__ import annotations
@@ -50,14 +62,104 @@ def cost_to_go(cost_map: CostMap, start: tuple[int, int]) -> np.ndarray:
     """Least path cost (metres, ``inf`` where unreachable) from cell ``start`` ``(ix, iy)``
     to every cell, ``(height, width)``: the planner's A* without a goal or heuristic
     (Dijkstra), so the same step costs (:mod:`framework.planning.search`)."""
+    return cost_and_parents(cost_map, start)[0]
+
+
+def cost_and_parents(cost_map: CostMap, start: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`cost_to_go` and, per cell, the flat index of the cell before it on its
+    cheapest path (``(height, width)`` int64, -1 at the start and where unreachable)."""
     geo = cost_map.geometry
     ix, iy = start
     if not geo.contains_cell(ix, iy) or cost_map.forbidden[iy, ix]:
         raise ValueError(f"start cell {start} is outside the grid or forbidden")
-    g, _, _ = astar_kernel(
+    g, parent, _ = astar_kernel(
         cost_map.penalty.reshape(-1), geo.width, geo.height, iy * geo.width + ix, -1, False
     )
-    return g.reshape(geo.shape) * geo.resolution_m
+    return g.reshape(geo.shape) * geo.resolution_m, parent.reshape(geo.shape)
+
+
+def approach_headings(parent: np.ndarray, start_heading_rad: float, steps: int = 5) -> np.ndarray:
+    """Per cell, the heading (rad, map frame) its cheapest path arrives in: the direction
+    from the cell ``steps`` cells back along the path. Cells fewer than ``steps`` from the
+    start keep ``start_heading_rad``: a car cannot turn much in that (0.5 m turns it at
+    most 18 deg at R_min 1.56 m); so do unreachable cells, which have no path (``parent``
+    as :func:`cost_and_parents` gives it: -1 at the start and where unreachable)."""
+    h, w = parent.shape
+    flat = parent.reshape(-1)
+    here = np.arange(h * w, dtype=np.int64)
+    back = here.copy()
+    for _ in range(steps):
+        prev = flat[back]
+        back = np.where(prev >= 0, prev, back)
+    dx = (here % w - back % w).astype(np.float64)
+    dy = (here // w - back // w).astype(np.float64)
+    out = np.arctan2(dy, dx)
+    out[flat[back] < 0] = start_heading_rad  # the chain ran into the start
+    return out.reshape(h, w)
+
+
+@dataclass(frozen=True, slots=True)
+class Viewpoints:
+    """Per look cell (``(height, width)``): the least path cost (m, ``inf`` where no
+    viewpoint looks) of a viewpoint aimed at it, and that viewpoint's flat cell index."""
+
+    cost_m: np.ndarray
+    source: np.ndarray
+
+
+def viewpoints(
+    g: np.ndarray,
+    heading: np.ndarray,
+    cost_map: CostMap,
+    blocked: np.ndarray,
+    view_distance_m: float,
+    body_m: float,
+    min_travel_m: float = 0.0,
+) -> Viewpoints:
+    """The viewpoints (module doc) of the reachable cells: cost ``g`` (m), arrival
+    ``heading`` (rad, :func:`approach_headings`), look cell ``view_distance_m`` ahead; the
+    cells out to ``body_m`` ahead allowed in ``cost_map``, those beyond out to the look
+    cell not ``blocked`` (bool ``(height, width)``: the decided-occupied cells). Cells of
+    cost under ``min_travel_m`` are no viewpoints: a goal the car already stands at shows
+    it nothing new (a frontier seen from there is one between its beams)."""
+    geo = cost_map.geometry
+    h, w = g.shape
+    iy, ix = np.nonzero(np.isfinite(g) & np.isfinite(heading) & (g >= min_travel_m))
+    cost = np.full(h * w, np.inf)
+    source = np.full(h * w, -1, dtype=np.int64)
+    if len(ix) == 0:
+        return Viewpoints(cost.reshape(h, w), source.reshape(h, w))
+    th = heading[iy, ix]
+    c, s = np.cos(th), np.sin(th)
+
+    def ahead(d_m: float) -> tuple[np.ndarray, np.ndarray]:
+        d = d_m / geo.resolution_m
+        return np.floor(ix + 0.5 + d * c).astype(np.int64), np.floor(iy + 0.5 + d * s).astype(
+            np.int64
+        )
+
+    ok = np.ones(len(ix), bool)
+    n = int(math.ceil(view_distance_m / (0.5 * geo.resolution_m)))
+    for d_m in np.linspace(view_distance_m / n, view_distance_m, n):
+        # every half cell out to the look cell: inside the grid, no decided-occupied cell
+        # in the way of the beams, and out to the bumper no forbidden one for the body
+        sx, sy = ahead(float(d_m))
+        ok &= (sx >= 0) & (sy >= 0) & (sx < w) & (sy < h)
+        sx, sy = np.clip(sx, 0, w - 1), np.clip(sy, 0, h - 1)
+        ok &= ~(cost_map.forbidden if d_m <= body_m else blocked)[sy, sx]
+    lx, ly = ahead(view_distance_m)
+    if not ok.any():
+        return Viewpoints(cost.reshape(h, w), source.reshape(h, w))
+    look = ly[ok] * w + lx[ok]
+    vc = g[iy[ok], ix[ok]]
+    src = iy[ok] * w + ix[ok]
+    order = np.lexsort((vc, look))  # by look cell, cheapest first
+    look, vc, src = look[order], vc[order], src[order]
+    first = np.ones(len(look), bool)
+    first[1:] = look[1:] != look[:-1]
+    cost[look[first]] = vc[first]
+    source[look[first]] = src[first]
+    return Viewpoints(cost.reshape(h, w), source.reshape(h, w))
 
 
 def disc(radius_cells: float) -> np.ndarray:
@@ -98,6 +200,16 @@ def goal_near(g: np.ndarray, cell: tuple[int, int], radius_cells: float) -> tupl
     return int(xx.ravel()[k]), int(yy.ravel()[k])
 
 
+@dataclass(frozen=True, slots=True)
+class ViewReach:
+    """How frontiers are reached from viewpoints (module doc): the viewpoints, the look
+    radius and the penalty of a frontier no viewpoint looks at (metres each)."""
+
+    points: Viewpoints
+    view_radius_m: float
+    unseen_penalty_m: float
+
+
 def choose_frontier(
     frontier: np.ndarray,
     g: np.ndarray,
@@ -106,20 +218,32 @@ def choose_frontier(
     heading_rad: float,
     goal_radius_m: float,
     heading_cost_m_per_rad: float,
+    view: ViewReach | None = None,
 ) -> FrontierChoice | None:
     """The reachable frontier cell of least ``reach cost + heading_cost * |bearing|`` (the
     bearing of the cell seen from ``position_xy`` against ``heading_rad``: turning through
-    an angle at the least turning radius takes that radius per radian of travel), or None."""
+    an angle at the least turning radius takes that radius per radian of travel), or None.
+    With ``view``, reached from viewpoints where one looks at it (module doc)."""
     r_cells = goal_radius_m / geometry.resolution_m
     reach = reach_cost(g, r_cells)
-    iy, ix = np.nonzero(frontier & np.isfinite(reach))
+    seen = np.full(g.shape, np.inf)
+    if view is not None:
+        reach = reach + view.unseen_penalty_m
+        seen = reach_cost(view.points.cost_m, view.view_radius_m / geometry.resolution_m)
+    best = np.minimum(reach, seen)
+    iy, ix = np.nonzero(frontier & np.isfinite(best))
     if len(ix) == 0:
         return None
     centres = geometry.cell_to_world(np.column_stack([ix, iy]))
     bearing = np.arctan2(centres[:, 1] - position_xy[1], centres[:, 0] - position_xy[0])
     turn = np.abs((bearing - heading_rad + math.pi) % (2 * math.pi) - math.pi)
-    score = reach[iy, ix] + heading_cost_m_per_rad * turn
+    score = best[iy, ix] + heading_cost_m_per_rad * turn
     k = int(np.argmin(score))
     cell = (int(ix[k]), int(iy[k]))
-    goal = goal_near(g, cell, r_cells)
+    if view is not None and seen[cell[1], cell[0]] <= reach[cell[1], cell[0]]:
+        lx, ly = goal_near(view.points.cost_m, cell, view.view_radius_m / geometry.resolution_m)
+        flat = int(view.points.source[ly, lx])
+        goal = (flat % geometry.width, flat // geometry.width)
+    else:
+        goal = goal_near(g, cell, r_cells)
     return FrontierChoice(cell, goal, float(g[goal[1], goal[0]]), float(score[k]))

@@ -2,9 +2,10 @@
 (IR array on the emulator backend, odometry, the avoidance reflex on), seeded, recorded.
 
 Must show: no collision, at least 90 % of the room's free cells observed (the ground truth of
-``framework/sim/ground_truth.py`` inside the walls, the grid's ``observed`` mask); the time,
-the path length and the thresholded map's accuracy are printed (the room experiment's 0.95
-bar is not asserted: the scripted loop itself scores 0.889 with odometry)."""
+``framework/sim/ground_truth.py`` inside the walls, the grid's ``observed`` mask), the
+thresholded map meeting the room experiment's accuracy bar (0.95 of the decided observed
+cells); the time, the path length and the accuracy are printed. The pipeline as shipped
+(seed 0: ends at about 170 s of its 240 s limit)."""
 
 from __future__ import annotations
 
@@ -40,8 +41,6 @@ def _room_free_cells(runner: Runner) -> np.ndarray:
 def test_the_room_is_explored_without_collision(plugins, tmp_path: Path, capsys):
     doc = yaml.safe_load((PIPELINES / "room_explore.yaml").read_text())
     doc["world"] = str((PIPELINES / doc["world"]).resolve())
-    doc["run"]["duration_s"] = 100.0  # exploration ends at ~76 s (seed 0)
-    doc["vehicle"]["route"]["time_limit_s"] = 95.0
     path = tmp_path / "room_explore.yaml"
     path.write_text(yaml.safe_dump(doc))
     asm = assemble(load_pipeline(path, plugins.registry), plugins.registry, path)
@@ -72,6 +71,7 @@ def test_the_room_is_explored_without_collision(plugins, tmp_path: Path, capsys)
             f"{vehicle.reflex.interventions} reflex and {route.guard_stops} map-guard actions"
         )
     assert coverage >= 0.90
+    assert quality.accuracy_observed >= 0.95
     assert route.finished and route.finish_reason == "no reachable frontier"
     for leaf in ("plan", "goal", "frontier", "path"):
         assert read_entity_rows(rrd, f"world/navigation/{leaf}") >= 1, leaf

@@ -87,6 +87,46 @@ def test_no_room_behind_means_turning_forward():
     assert route.guard.backward_room_m(world.pose, math.radians(30), 1.0) < 0.2
 
 
+class _HeldReflex:
+    """A reflex that holds the car: what ``_watch_reflex`` reads of one."""
+
+    blocked = True
+
+
+def test_held_by_the_reflex_with_no_room_behind_the_goal_is_abandoned():
+    # before: "explore: held" every stuck_s for ever (seed 2 of the room sat about 65 s so)
+    lab = _known_west(6.0)
+    lab[20:41, 45] = OCCUPIED  # no room behind (as above)
+    world = _World(lab, Pose2D(4.0, 3.0, math.pi))
+    route, ctl = _route(world)
+    route.bind(world.inputs(), lambda: VehicleState(0, world.pose), lambda t: world.pose,
+               _HeldReflex())  # fmt: skip
+    route.tick(0, world.pose, ctl)
+    first = route.choice
+    assert first is not None and route.follower is not None
+    route.tick(100_000_000, world.pose, ctl)  # held from here on
+    out = route.tick(1_700_000_000, world.pose, ctl)
+    assert out == ["explore: held, no room behind: goal abandoned"]
+    assert route.goals_abandoned == 1 and route.reversals == 0
+    assert route.visited[-1] == pytest.approx(route._cell_xy(first.frontier))
+    world.view_ns = 1_700_000_000
+    route.tick(1_800_000_000, world.pose, ctl)  # the next view: a goal elsewhere
+    assert route.choice is not None and route.choice.frontier != first.frontier
+
+
+def test_the_goal_is_a_viewpoint_aimed_at_the_frontier():
+    # the frontier 4 m ahead: the goal lies about 1.8 m short of it (view_distance_m),
+    # where the front bumper is still 0.7 m short; without viewpoints, at the frontier
+    world = _World(_known_west(6.0), Pose2D(2.0, 3.0, 0.0))
+    route, ctl = _route(world)
+    route.tick(0, world.pose, ctl)
+    fx, gx = route.choice.frontier[0], route.choice.goal[0]
+    assert 12 <= fx - gx <= 24
+    route, ctl = _route(world, view_distance_m=None)
+    route.tick(0, world.pose, ctl)
+    assert route.choice.frontier[0] - route.choice.goal[0] <= 5
+
+
 def test_a_car_nosed_up_beside_a_box_can_still_back_away_from_it():
     # a mapped obstacle inside the side margin beside the front corner (the car stopped
     # next to a box) must not forbid backing up: backing away is what the car needs. Facing

@@ -1,5 +1,7 @@
 """Frontiers and the cost to reach them (issue 9 item 3): the frontier definition by brute
-force, the cost-to-go against the planner's own A* on random maps, the choice rule."""
+force, the cost-to-go against the planner's own A* on random maps, the choice rule; the
+viewpoints: arrival headings along the cheapest paths, the bumper and the line of sight, the
+goal a viewpoint aimed at the frontier."""
 
 from __future__ import annotations
 
@@ -12,11 +14,15 @@ from framework.decisions import EMPTY, OCCUPIED, UNKNOWN
 from framework.grid import GridGeometry
 from framework.planning import PlannerConfig, build_cost_map, search_cells
 from plugins.vehicle.frontiers import (
+    ViewReach,
+    approach_headings,
     choose_frontier,
+    cost_and_parents,
     cost_to_go,
     frontier_mask,
     goal_near,
     reach_cost,
+    viewpoints,
 )
 
 
@@ -99,3 +105,88 @@ def test_the_nearest_frontier_wins_and_heading_breaks_the_tie():
     near = choose_frontier(front, g_moved, geo, (1.05, 0.55), 0.0, 0.0, 0.1)
     assert near is not None and near.frontier[0] == 1
     assert choose_frontier(np.zeros_like(front), g, geo, (2.05, 0.55), 0.0, 0.0, 1.0) is None
+
+
+# -- viewpoints ---------------------------------------------------------------------------------
+
+
+def _open(geo: GridGeometry, inflation_m: float = 0.0):
+    lab = np.full(geo.shape, EMPTY, np.uint8)
+    cm = build_cost_map(
+        lab, np.zeros(geo.shape), geo, PlannerConfig(inflation_radius_m=inflation_m)
+    )
+    return lab, cm
+
+
+def test_approach_headings_follow_the_cheapest_path_back():
+    geo = GridGeometry(0.1, 30, 30)
+    lab, cm = _open(geo)
+    lab[5:25, 15] = OCCUPIED  # a wall north-south: the far side is reached round its ends
+    cm = build_cost_map(lab, np.zeros(geo.shape), geo, PlannerConfig(inflation_radius_m=0.0))
+    g, parent = cost_and_parents(cm, (5, 15))
+    heading = approach_headings(parent, 0.7, steps=4)
+    assert heading[15, 5] == pytest.approx(0.7)  # the start keeps the car's heading
+    assert heading[15, 7] == pytest.approx(0.7)  # and so do cells fewer than 4 steps out
+    assert heading[15, 12] == pytest.approx(0.0)  # straight east along the row
+    assert heading[22, 5] == pytest.approx(math.pi / 2)  # straight north up the column
+    # east of the wall, level with the start: the path went round the wall's north end
+    # (row 24, nearer than its south end, row 5) and came down to it, heading south-east
+    assert -math.pi / 2 - 0.1 < heading[15, 20] < -0.1
+    assert np.isfinite(g[15, 20]) and g[15, 20] > 1.5
+
+
+def test_a_viewpoint_is_aimed_along_its_arrival_heading_with_the_bumper_and_beams_clear():
+    geo = GridGeometry(0.1, 60, 20)
+    lab, cm = _open(geo)
+    g, parent = cost_and_parents(cm, (5, 10))
+    heading = approach_headings(parent, 0.0)
+    pts = viewpoints(g, heading, cm, lab == OCCUPIED, 1.8, 1.1, min_travel_m=0.6)
+    # look cell 18 cells east of its viewpoint, along row 10
+    assert pts.cost_m[10, 5 + 18] == np.inf  # the start itself is no viewpoint (min travel)
+    src = int(pts.source[10, 12 + 18])
+    assert (src % geo.width, src // geo.width) == (12, 10)
+    assert pts.cost_m[10, 30] == pytest.approx(g[10, 12])
+    # a wall at column 40: no viewpoint looks through it, none has its bumper in it
+    lab[:, 40] = OCCUPIED
+    cm = build_cost_map(lab, np.zeros(geo.shape), geo, PlannerConfig(inflation_radius_m=0.0))
+    g, parent = cost_and_parents(cm, (5, 10))
+    pts = viewpoints(g, approach_headings(parent, 0.0), cm, lab == OCCUPIED, 1.8, 1.1, 0.6)
+    assert not np.isfinite(pts.cost_m[:, 41:]).any()
+    cols = [int(s) % geo.width for s in pts.source[np.isfinite(pts.cost_m)]]
+    assert max(cols) + 11 < 40  # every bumper stays west of the wall
+
+
+def test_the_goal_is_a_viewpoint_short_of_the_frontier_not_the_frontier():
+    geo = GridGeometry(0.1, 60, 20)
+    lab, cm = _open(geo)
+    lab[:, 45:] = UNKNOWN  # the frontier: column 44, 3.9 m east of the car
+    cm = build_cost_map(lab, np.zeros(geo.shape), geo, PlannerConfig(inflation_radius_m=0.0))
+    g, parent = cost_and_parents(cm, (5, 10))
+    front = frontier_mask(lab)
+    pts = viewpoints(g, approach_headings(parent, 0.0), cm, lab == OCCUPIED, 1.8, 1.1, 0.6)
+    plain = choose_frontier(front, g, geo, (0.55, 1.05), 0.0, 0.5, 1.0)
+    viewed = choose_frontier(front, g, geo, (0.55, 1.05), 0.0, 0.5, 1.0, ViewReach(pts, 0.6, 5.0))
+    assert plain is not None and viewed is not None
+    assert plain.goal[0] >= 39  # within 0.5 m of the frontier: the nose 1.1 m beyond it
+    assert viewed.frontier[0] == 44
+    # aimed at it: the look cell 1.8 m ahead of the goal lies within 0.6 m of the frontier
+    assert abs(viewed.goal[0] + 18 - viewed.frontier[0]) <= 6 and viewed.goal[0] <= 32
+    assert viewed.cost_m == pytest.approx(g[viewed.goal[1], viewed.goal[0]])
+
+
+def test_a_frontier_no_viewpoint_looks_at_is_still_reached_last():
+    # a dead end 0.5 m deep north of a corridor: no path arrives aimed into it from 1.8 m,
+    # so it is reached as without viewpoints, at the penalty
+    geo = GridGeometry(0.1, 40, 20)
+    lab = np.full(geo.shape, OCCUPIED, np.uint8)
+    lab[5:8, 2:38] = EMPTY  # an east-west corridor
+    lab[8:12, 20] = EMPTY  # a one-cell stub north ...
+    lab[12, 20] = UNKNOWN  # ... ending in the unknown
+    cm = build_cost_map(lab, np.zeros(geo.shape), geo, PlannerConfig(inflation_radius_m=0.0))
+    g, parent = cost_and_parents(cm, (3, 6))
+    pts = viewpoints(g, approach_headings(parent, 0.0), cm, lab == OCCUPIED, 1.8, 1.1, 0.6)
+    front = frontier_mask(lab)
+    assert front.sum() == 1
+    got = choose_frontier(front, g, geo, (0.35, 0.65), 0.0, 0.5, 0.0, ViewReach(pts, 0.6, 5.0))
+    assert got is not None and got.frontier == (20, 11)
+    assert got.score_m == pytest.approx(reach_cost(g, 5.0)[11, 20] + 5.0)
