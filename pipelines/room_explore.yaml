@@ -4,10 +4,10 @@
 # or the time limit; the reflex on the IR ranges (plugins/vehicle/avoidance.py) slows and
 # stops it before anything it sees. Each goal is a viewpoint: a cell the path arrives at with
 # the IR array aimed at the frontier, not the frontier itself (plugins/vehicle/frontiers.py).
-# Fusion as pipelines/room.yaml (the surface windows, the readings beyond 2 m as free space
-# only) but plain dead reckoning: the wheel-scale calibration, which the room's loop relies
-# on, estimates -1.5 % for seed 0's drawn +0.81 % on these routes (backing up, turning
-# short), and its map misses the accuracy bar (plugins/vehicle/README.md).
+# Fusion as pipelines/room.yaml: the surface windows, the readings beyond 2 m as free space
+# only, the wheel-scale calibration (the exploring car turns through about two net turns in
+# a run: seed 9's +1.25 % scale error left its heading 10 deg off without the calibration;
+# plugins/vehicle/README.md).
 # The plan, the goal, the frontier and the vehicle's path go to rerun under world/navigation.
 name: room_explore
 description: "Frontier-based exploration of the furnished room with IR avoidance (issue 9)"
@@ -49,6 +49,7 @@ fusion:
   rule: bayes
   inverse_model: surface            # as room.yaml
   occupied_max_range_m: {ir: 2.0}   # as room.yaml: far readings free space only
+  wheel_scale: {}                   # as room.yaml
 
 decision:
   kind: threshold

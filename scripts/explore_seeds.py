@@ -2,10 +2,11 @@
 reason and time, the path length, collisions, the share of the room's free cells observed
 and the thresholded map's accuracy (the room experiment's bar: 0.95).
 
-Run: ``.venv/bin/python scripts/explore_seeds.py [N_SEEDS] [OVERRIDES_JSON]`` (default 5
-seeds of ``pipelines/room_explore.yaml``; OVERRIDES_JSON is merged into the pipeline, e.g.
-``'{"run": {"duration_s": 100}}'``). Each seed draws other sensor noise and another wheel
-scale error, so other routes.
+Run: ``.venv/bin/python scripts/explore_seeds.py [N_SEEDS] [OVERRIDES_JSON] [--true-pose]``
+(default 5 seeds of ``pipelines/room_explore.yaml``; OVERRIDES_JSON is merged into the
+pipeline, e.g. ``'{"vehicle": {"route": {"view_distance_m": null}}}'``; ``--true-pose``
+registers the views at the simulated true pose, as ``scripts/room_seeds.py`` does). Each
+seed draws other sensor noise and another wheel scale error, so other routes.
 """
 
 from __future__ import annotations
@@ -22,6 +23,8 @@ import yaml
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from room_seeds import at_true_pose  # noqa: E402
+
 from framework.assembly import assemble  # noqa: E402
 from framework.config.pipeline import load_pipeline  # noqa: E402
 from framework.map_quality import assembly_map_quality  # noqa: E402
@@ -32,12 +35,10 @@ from framework.sim.ground_truth import ground_truth_raster  # noqa: E402
 
 
 def merge(base: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any]:
-    """``base`` with ``extra`` merged in, mappings recursively (None deletes a key)."""
+    """``base`` with ``extra`` merged in, mappings recursively (a null sets null)."""
     out = dict(base)
     for k, v in extra.items():
-        if v is None:
-            out.pop(k, None)
-        elif isinstance(v, dict) and isinstance(out.get(k), dict):
+        if isinstance(v, dict) and isinstance(out.get(k), dict):
             out[k] = merge(out[k], v)
         else:
             out[k] = v
@@ -85,12 +86,16 @@ def explore(doc: dict[str, Any], plugins) -> dict[str, Any]:
 
 
 def main() -> None:
-    n = int(sys.argv[1]) if len(sys.argv) > 1 else 5
-    extra = json.loads(sys.argv[2]) if len(sys.argv) > 2 else {}
+    args = [a for a in sys.argv[1:] if a != "--true-pose"]
+    true_pose = len(args) < len(sys.argv) - 1
+    n = int(args[0]) if args else 5
+    extra = json.loads(args[1]) if len(args) > 1 else {}
     source = ROOT / "pipelines" / "room_explore.yaml"
     base = yaml.safe_load(source.read_text())
     base["world"] = str(source.parent / base["world"])
     doc = merge(base, extra)
+    if true_pose:
+        at_true_pose(doc)
     plugins = load_plugins()
     print("seed  finish (t s)  path m  collisions  coverage  accuracy  false occ/empty")
     rows = []

@@ -8,16 +8,25 @@ Consumes ``encoders/wheel`` (:class:`EncoderCounts`) and ``encoders/steering``
 
 Motion model (bicycle model about the rear-axle midpoint, wheelbase ``L``). Between two wheel
 samples the rear axle rolls ``ds`` (signed 16-bit counter difference times ``pi D / cpr``)
-at the steering angle ``delta`` of the latest steering reading (stamp <= the wheel sample's;
-on equal stamps the blackboard delivers ``encoders/steering`` first). With curvature
-``k = tan(delta) / L`` the step is the exact arc::
+at the steering angle ``delta``: with ``steering_interpolation: mean`` (the default) the
+mean of the steering in effect at the two samples (each the latest reading with stamp <=
+the sample's; on equal stamps the blackboard delivers ``encoders/steering`` first), with
+``hold`` the latest reading alone. With curvature ``k = tan(delta) / L`` the step is the
+exact arc::
 
     dtheta = k ds,   chord = ds sinc(dtheta / 2),   phi = theta + dtheta / 2
     x' = x + chord cos(phi),   y' = y + chord sin(phi),   theta' = theta + dtheta
 
 (sinc(h) = sin(h)/h, a series near 0), exact for straight lines and for circles of radius
-``L / tan(delta)``. Holding the latest reading is a zero-order hold: when the steering moves
-between readings, the step lags it by up to one steering period (a model error, not noise).
+``L / tan(delta)``. Holding the latest reading (``hold``) is a zero-order hold: when the
+steering moves between samples, every step takes the angle at its end, a model error that
+does not average out where the car steers, stops and backs up as often as the exploring car
+does (room_explore seed 7 with every encoder noise off: heading 3.2 deg off after 200 s
+with ``hold``; see plugins/encoders/README.md). The mean of the angles at both ends (the
+trapezoid rule, exact while the steering turns at a constant rate) takes most of it out
+(0.03 deg there), provided the steering is read at the wheel's rate, as the pipelines do
+(both 50 Hz): read less often, the angles in effect are stale at both ends and the mean
+gains nothing.
 
 Error model (EKF-style, documented in README.md). The measured step is
 ``ds = (1 + eps) ds_true + w + q_k - q_{k-1}`` and ``delta = delta_true + e_delta``:
@@ -317,6 +326,11 @@ class OdometryConfig(SensorConfig):
     max_speed_m_s: float = Field(
         10.0, gt=0, description="Counter changes faster than this are anomalies, m/s."
     )
+    steering_interpolation: Literal["mean", "hold"] = Field(
+        "mean",
+        description="Steering angle of a step: the mean of the angles in effect at its two "
+        "wheel samples, or the latest reading held (module doc).",
+    )
 
 
 class OdometrySensor(LogicalSensor):
@@ -342,6 +356,8 @@ class OdometrySensor(LogicalSensor):
         self._n_covs = 0
         self._s: np.ndarray | None = None
         self._delta = 0.0
+        self._delta_prev = 0.0  # the steering in effect at the previous wheel sample
+        self._mean = config.steering_interpolation == "mean"
         self._have_steering = False
         self._var_d = 0.0
         self._new_reading = False
@@ -407,6 +423,7 @@ class OdometrySensor(LogicalSensor):
             limit = self._counts_per_ns * (stamp - self._last_ns) + 1.0
             if diff > limit or -diff > limit or diff == -_HALF:
                 self._ref, self._last_ns = count, stamp  # resynchronise on the new value
+                self._delta_prev = self._delta
                 self._jumps += 1
                 self.context.drops.add(self.name, "counter_jump")
                 return []
@@ -414,9 +431,13 @@ class OdometrySensor(LogicalSensor):
         if i == _COV_CHUNK:
             self._covs, i = np.empty((_COV_CHUNK, 3, 3)), 0
         cov = self._covs[i]
+        delta = self._delta
+        if self._mean and diff:
+            delta = 0.5 * (self._delta_prev + self._delta)
         x, y, th = _wheel_sample(
-            s, self._params, cov, diff * self._c, self._delta, self._var_d, self._new_reading
+            s, self._params, cov, diff * self._c, delta, self._var_d, self._new_reading
         )
+        self._delta_prev = self._delta
         if diff:
             self._new_reading = False
             self._steps += 1

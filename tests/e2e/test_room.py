@@ -228,7 +228,7 @@ def test_every_box_and_the_table_is_found_within_0_2_m(thesis_room):
         dist = [math.dist(o.centre_m, box.center_m) for o in objects]
         k = int(np.argmin(dist))
         print(f"\nbox at {box.center_m}: object at {objects[k].centre_m}, {dist[k]:.3f} m off")
-        assert dist[k] <= 0.2
+        assert dist[k] <= 0.2 + 1e-9  # cell centres: 0.2 m is two cells, up to rounding
         # the object is the box, not a wall it merged with
         assert max(objects[k].size_m) < max(box.size_m) + 0.5
 

@@ -152,7 +152,11 @@ def test_sensor_holds_and_resets_the_steering_error_like_the_reference():
     rng = np.random.default_rng(7)
     odo = OdometrySensor(
         OdometryConfig(
-            name="odo", kind="odometry", start=(1.0, 2.0, 30.0), start_sigma=(0.01, 0.02, 1.0)
+            name="odo",
+            kind="odometry",
+            start=(1.0, 2.0, 30.0),
+            start_sigma=(0.01, 0.02, 1.0),
+            steering_interpolation="hold",  # the reference steps at the held reading
         ),
         context(None, "odo"),
     )
@@ -410,6 +414,7 @@ def test_posted_poses_are_propagate_and_the_offset_jacobian_seeded():
         start=(2.0, -1.0, 40.0),
         start_sigma=(0.01, 0.02, 0.5),
         rear_axle_offset_m=off,
+        steering_interpolation="hold",  # the reference steps at the held reading
     )
     odo = OdometrySensor(cfg, context(None, "odo"))
     var_eps, var_q, k_d = 0.005**2, C * C / 12, 0.005**2
@@ -444,3 +449,40 @@ def test_posted_poses_are_propagate_and_the_offset_jacobian_seeded():
         np.testing.assert_allclose(obs.covariance, cov, rtol=1e-12, atol=1e-18)
         assert np.array_equal(obs.covariance, at_post)
     assert odo.counters()["poses"] == 3000 and odo.counters()["counter_jumps"] == 0
+
+
+def test_the_mean_steering_takes_the_hold_error_out_of_a_steering_ramp():
+    # the steering turns at a constant rate (0 to 25 deg in 1 s) while the car rolls
+    # 0.3 m/s; wheel samples and steering readings every 20 ms, as in the pipelines. The true
+    # heading is the integral of tan(delta(s)) / L ds; the held reading steps at each
+    # interval's end angle (too much turn going up, too little coming down, not cancelling
+    # once the car stops or backs up between): the mean of the two ends is the trapezoid
+    # rule, exact up to the tan's curvature. (With the steering read only every third
+    # wheel sample the angles in effect are stale at both ends and the mean is no better:
+    # the module doc's figures are for readings at the wheel's rate.)
+    period_samples = 1
+    L, v, dt, rate = 0.9, 0.3, 0.02, math.radians(25.0)
+
+    def steer(t: float) -> float:
+        return rate * t
+
+    got = {}
+    for how in ("hold", "mean"):
+        odo = OdometrySensor(
+            OdometryConfig(name="odo", kind="odometry", steering_interpolation=how),
+            context(None, "odo"),
+        )
+        count = 0
+        for k in range(51):  # 0 .. 1.0 s
+            stamp = seconds_to_ns(dt * k)
+            if k % period_samples == 0:
+                reading = SteeringReading(stamp, "steer", 0, 0.0, steer(dt * k), 1e-3)
+                odo.consume(TOPIC_STEERING, reading)
+            count = round(v * dt * k / C)
+            odo.consume(TOPIC_WHEEL, EncoderCounts(stamp, "wheel", count, 512))
+        got[how] = odo.state[2]
+    travelled = count * C
+    ts = np.linspace(0.0, 1.0, 20001)
+    exact = float(np.trapezoid(np.tan(rate * ts) / L, ts)) * travelled  # ds = travelled dt
+    hold_err, mean_err = abs(got["hold"] - exact), abs(got["mean"] - exact)
+    assert hold_err > 5 * mean_err, (hold_err, mean_err)

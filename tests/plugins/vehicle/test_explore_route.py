@@ -114,6 +114,26 @@ def test_held_by_the_reflex_with_no_room_behind_the_goal_is_abandoned():
     assert route.choice is not None and route.choice.frontier != first.frontier
 
 
+def test_it_backs_up_only_into_cells_its_map_has_seen_empty():
+    # facing west at (4, 3): the rear bumper at x 4.2. Nothing looks back, so the unknown
+    # cells from x 4.6 on stop the backing up as a wall would (a run with 1.5 m viewpoints
+    # backed 3 m west through unseen space into the room's wall); the unknown cells under
+    # the car itself (never in a beam) do not
+    pose = Pose2D(4.0, 3.0, math.pi)
+    room = {}
+    for known_m in (6.0, 4.6):
+        route, _ = _route(_World(_known_west(known_m), pose))
+        route.guard.update(_known_west(known_m), GEO, pose, Pose2D(0.0, 0.0, 0.0))
+        room[known_m] = route.guard.backward_room_m(pose, 0.0, 1.0)
+    # 0.45 m from the bumper to the first unknown cell's centre, less the 0.15 m margin and
+    # half a cell, less up to a 0.05 m sampling step
+    assert room[6.0] == pytest.approx(1.0) and 0.05 <= room[4.6] <= 0.25
+    under = _known_west(6.0)
+    under[27:34, 30:42] = UNKNOWN  # centres x 2.95-4.15, y 2.75-3.35: under the footprint
+    route.guard.update(under, GEO, pose, Pose2D(0.0, 0.0, 0.0))
+    assert route.guard.backward_room_m(pose, 0.0, 1.0) == pytest.approx(1.0)
+
+
 def test_the_goal_is_a_viewpoint_aimed_at_the_frontier():
     # the frontier 4 m ahead: the goal lies about 1.8 m short of it (view_distance_m),
     # where the front bumper is still 0.7 m short; without viewpoints, at the frontier
