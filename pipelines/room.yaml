@@ -2,8 +2,8 @@
 # through a furnished room of about 6 x 5 m with the eight IR sensors (backend emulator: the
 # real driver over a pty) and dead reckoning from the wheel encoder and steering
 # potentiometer; views fused into the global map at 0.1 m, thresholded at 60 %.
-# Two departures from the thesis, each measured in the README (room_thesis.yaml has
-# neither; same seed, same raw data):
+# Three departures from the thesis, each measured in the README (room_thesis.yaml has
+# none of them; same seed, same raw data):
 # - fusion.inverse_model: surface: the windows end at the reading's bin, which starts at
 #   the reading (RangeSensorModel.surface_windows): no occupied band behind the walls;
 # - fusion.wheel_scale: the views are fused under 13 candidate wheel scale errors (-1.5 %

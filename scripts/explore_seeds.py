@@ -2,11 +2,12 @@
 reason and time, the path length, collisions, the share of the room's free cells observed
 and the thresholded map's accuracy (the room experiment's bar: 0.95).
 
-Run: ``.venv/bin/python scripts/explore_seeds.py [N_SEEDS] [OVERRIDES_JSON] [--true-pose]``
-(default 5 seeds of ``pipelines/room_explore.yaml``; OVERRIDES_JSON is merged into the
-pipeline, e.g. ``'{"vehicle": {"route": {"view_distance_m": null}}}'``; ``--true-pose``
-registers the views at the simulated true pose, as ``scripts/room_seeds.py`` does). Each
-seed draws other sensor noise and another wheel scale error, so other routes.
+Run: ``.venv/bin/python scripts/explore_seeds.py [N_SEEDS] [OVERRIDES_JSON] [--true-pose]
+[--first SEED]`` (default 5 seeds from 0 of ``pipelines/room_explore.yaml``;
+OVERRIDES_JSON is merged into the pipeline, e.g.
+``'{"vehicle": {"route": {"view_distance_m": null}}}'``; ``--true-pose`` registers the
+views at the simulated true pose, as ``scripts/room_seeds.py`` does). Each seed draws
+other sensor noise and another wheel scale error, so other routes.
 """
 
 from __future__ import annotations
@@ -88,6 +89,11 @@ def explore(doc: dict[str, Any], plugins) -> dict[str, Any]:
 def main() -> None:
     args = [a for a in sys.argv[1:] if a != "--true-pose"]
     true_pose = len(args) < len(sys.argv) - 1
+    first = 0
+    if "--first" in args:
+        i = args.index("--first")
+        first = int(args[i + 1])
+        del args[i : i + 2]
     n = int(args[0]) if args else 5
     extra = json.loads(args[1]) if len(args) > 1 else {}
     source = ROOT / "pipelines" / "room_explore.yaml"
@@ -99,7 +105,7 @@ def main() -> None:
     plugins = load_plugins()
     print("seed  finish (t s)  path m  collisions  coverage  accuracy  false occ/empty")
     rows = []
-    for seed in range(n):
+    for seed in range(first, first + n):
         r = explore(merge(doc, {"run": {"seed": seed}}), plugins)
         rows.append(r)
         print(

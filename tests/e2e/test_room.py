@@ -186,7 +186,7 @@ def test_the_room_with_default_noise_meets_both_map_bars(default_room):
 
 def test_the_wheel_scale_calibration_is_what_lifts_the_room_over_the_bars(tmp_path, plugins):
     # the same pipeline with the calibration off (plain dead reckoning): seed 0's 0.81 % wheel
-    # scale error smears the walls, and the map misses the walls bar (the accuracy, 0.954,
+    # scale error smears the walls, and the map misses the walls bar (the accuracy, 0.957,
     # scrapes over its own: the far readings placing nothing, less is placed wrong)
     asm = _run(_variant(tmp_path, ROOM, "room_plain", fusion__wheel_scale=None), plugins).asm
     accuracy, walls = _map_bars(asm)
@@ -216,7 +216,7 @@ def thesis_room(plugins) -> RawTapRunner:
 def test_every_box_and_the_table_is_found_within_0_2_m(thesis_room):
     # with the thesis's windows (fig. 3.43-3.44's map): the evidence behind each face fills
     # the objects in. room.yaml's surface windows mark only the faces the route sees, and
-    # the table's west and north faces are never seen: its centre there is 0.25 m east
+    # the table's west and north faces are never seen: its centre there is 0.35 m east
     world = WorldConfig.model_validate(
         yaml.safe_load((PIPELINES / "worlds" / "room.yaml").read_text())
     )
