@@ -151,8 +151,9 @@ class RangeSensorModel(ABC):
         starts, no evidence in the window or behind it. Each is one bin of mass
         ``free_probability`` ending at that start (the occupancy transform gives a window's
         first bin ``p = 0.5 m + 0.5 m = m``, so under the bayes rule it is free like the
-        cells before it); a window that starts within a bin of the sensor keeps its bin at
-        the sensor.
+        cells before it, with ``center_point``; ``exhaustive`` splits the bin over the two
+        cells it straddles, each then freer than ``free_probability``, never occupied); a
+        window that starts within a bin of the sensor keeps its bin at the sensor.
 
         Why: a reading far away places its surface no better than its window (Table 3.1:
         std 7 mm at 1.5 m, 66 mm at 3 m, 219 mm at 4.8 m, against 0.1 m cells). Its occupied

@@ -28,7 +28,7 @@ vehicle:
     speed_m_s: 0.3
     lookahead_m: 0.8
     bounds_m: [9.4, 7.3, 15.6, 12.7]   # the room's inside: the door leads out into the world
-    time_limit_s: 240.0               # seeds 0-9 finish in 158-240 s (plugins/vehicle/README.md)
+    time_limit_s: 240.0               # seeds 0-19 finish in 138-234 s or reach it (plugins/vehicle/README.md)
   avoidance:
     sensor: ir
     margin_m: 0.15

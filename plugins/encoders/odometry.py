@@ -28,8 +28,11 @@ trapezoid rule, exact while the steering turns at a constant rate) takes most of
 (both 50 Hz): read less often, the angles in effect are stale at both ends and the mean
 gains nothing.
 
-Error model (EKF-style, documented in README.md). The measured step is
-``ds = (1 + eps) ds_true + w + q_k - q_{k-1}`` and ``delta = delta_true + e_delta``:
+Error model (EKF-style, documented in README.md; it describes the held reading: under
+``mean`` the first moving step after a new reading carries half of each reading's error,
+while the model charges the new one's whole, as README.md says with what the checks gave).
+The measured step is ``ds = (1 + eps) ds_true + w + q_k - q_{k-1}`` and
+``delta = delta_true + e_delta``:
 
 - ``eps ~ N(0, slip_sigma^2)``: the wheel's per-run scale error, constant over the run;
 - ``w ~ N(0, k_d |ds|)``, ``k_d = slip_walk_sigma_m^2 / 1 m``: random-walk slip per step;

@@ -108,7 +108,10 @@ class ExploreRouteConfig(BaseModel):
         5, ge=1, description="The path's arrival heading: from this many cells back, cells."
     )
     min_goal_travel_m: float = Field(
-        0.6, ge=0, description="A viewpoint lies at least this far along the path, metres."
+        0.6,
+        ge=0,
+        description="A viewpoint's path cost is at least this, metres (the cost is the "
+        "path length plus its occupancy and unknown penalties).",
     )
     unseen_penalty_m: float = Field(
         5.0, ge=0, description="Extra score of a frontier no viewpoint looks at, metres."
@@ -408,7 +411,7 @@ class ExploreRoute(RouteSource):
                 g, heading, cm, labels == OCCUPIED, c.view_distance_m, self.rect[1],
                 c.min_goal_travel_m,
             )  # fmt: skip
-            view = ViewReach(points, c.view_radius_m, c.unseen_penalty_m)
+            view = ViewReach(points, c.view_radius_m, c.unseen_penalty_m, labels == OCCUPIED)
         return choose_frontier(
             frontier, g, geo, (map_pose.x, map_pose.y), map_pose.theta,
             c.goal_radius_m, self.heading_cost, view,

@@ -19,14 +19,15 @@ aimed at it. A viewpoint is a reachable cell together with the heading the cheap
 arrives in (the direction from the cell ``approach_steps`` cells back along that path);
 from it the array is aimed at the *look cell* ``view_distance_m`` ahead; the cells out to
 ``body_m`` ahead (the front bumper) must be allowed, and none beyond out to the look cell
-decided occupied (the beams' line of sight). With viewpoints, a frontier cell
-is reached from the cheapest viewpoint whose look cell lies within ``view_radius_m`` of
-it; a frontier no viewpoint looks at is reached as above at ``unseen_penalty_m`` extra, so
-it is still a goal, only the last.
+decided occupied (the beams' line of sight). With viewpoints, a frontier cell is
+reached from the cheapest viewpoint whose look cell lies within ``view_radius_m`` of it
+and whose line to it crosses no decided-occupied cell; a frontier no viewpoint looks at
+is reached as above at ``unseen_penalty_m`` extra, so it is still a goal, only the last.
 """
 
 from __future__ import annotations
 
+import heapq
 import math
 from dataclasses import dataclass
 
@@ -88,13 +89,16 @@ def approach_headings(parent: np.ndarray, start_heading_rad: float, steps: int =
     flat = parent.reshape(-1)
     here = np.arange(h * w, dtype=np.int64)
     back = here.copy()
+    taken = np.zeros(h * w, dtype=np.int64)
     for _ in range(steps):
         prev = flat[back]
-        back = np.where(prev >= 0, prev, back)
+        moved = prev >= 0
+        back = np.where(moved, prev, back)
+        taken += moved
     dx = (here % w - back % w).astype(np.float64)
     dy = (here // w - back // w).astype(np.float64)
     out = np.arctan2(dy, dx)
-    out[flat[back] < 0] = start_heading_rad  # the chain ran into the start
+    out[taken < steps] = start_heading_rad  # the chain ran into the start before ``steps``
     return out.reshape(h, w)
 
 
@@ -203,11 +207,48 @@ def goal_near(g: np.ndarray, cell: tuple[int, int], radius_cells: float) -> tupl
 @dataclass(frozen=True, slots=True)
 class ViewReach:
     """How frontiers are reached from viewpoints (module doc): the viewpoints, the look
-    radius and the penalty of a frontier no viewpoint looks at (metres each)."""
+    radius and the penalty of a frontier no viewpoint looks at (metres each), and the
+    decided-occupied cells (bool ``(height, width)``) no line of sight may cross."""
 
     points: Viewpoints
     view_radius_m: float
     unseen_penalty_m: float
+    blocked: np.ndarray
+
+
+def clear_line(blocked: np.ndarray, a: tuple[int, int], b: tuple[int, int]) -> bool:
+    """Whether the segment between the centres of cells ``a`` and ``b`` (``(ix, iy)``)
+    crosses no ``blocked`` cell, sampled every half cell (both ends included)."""
+    (ax, ay), (bx, by) = a, b
+    n = int(math.ceil(2.0 * math.hypot(bx - ax, by - ay))) + 1
+    t = np.linspace(0.0, 1.0, n)
+    xs = np.floor(ax + 0.5 + t * (bx - ax)).astype(np.int64)
+    ys = np.floor(ay + 0.5 + t * (by - ay)).astype(np.int64)
+    return not bool(blocked[ys, xs].any())
+
+
+def seen_from(
+    view: ViewReach, cell: tuple[int, int], resolution_m: float
+) -> tuple[float, tuple[int, int]] | None:
+    """The cheapest look cell within ``view_radius_m`` of frontier ``cell`` whose viewpoint
+    has a clear line to it (the beams reach it): ``(viewpoint cost m, look cell (ix, iy))``,
+    or None."""
+    r = view.view_radius_m / resolution_m
+    ix, iy = cell
+    h = int(math.floor(r))
+    cost = view.points.cost_m
+    y0, y1 = max(iy - h, 0), min(iy + h + 1, cost.shape[0])
+    x0, x1 = max(ix - h, 0), min(ix + h + 1, cost.shape[1])
+    win = cost[y0:y1, x0:x1]
+    yy, xx = np.mgrid[y0:y1, x0:x1]
+    ok = np.isfinite(win) & (np.hypot(xx - ix, yy - iy) <= r + 1e-9)
+    width = cost.shape[1]
+    for k in np.argsort(win[ok], kind="stable"):
+        look = (int(xx[ok][k]), int(yy[ok][k]))
+        flat = int(view.points.source[look[1], look[0]])
+        if clear_line(view.blocked, (flat % width, flat // width), cell):
+            return float(win[ok][k]), look
+    return None
 
 
 def choose_frontier(
@@ -223,27 +264,46 @@ def choose_frontier(
     """The reachable frontier cell of least ``reach cost + heading_cost * |bearing|`` (the
     bearing of the cell seen from ``position_xy`` against ``heading_rad``: turning through
     an angle at the least turning radius takes that radius per radian of travel), or None.
-    With ``view``, reached from viewpoints where one looks at it (module doc)."""
-    r_cells = goal_radius_m / geometry.resolution_m
+
+    With ``view``, reached from viewpoints where one looks at it (module doc): its reach is
+    the cheapest viewpoint whose look cell lies within ``view_radius_m`` and that sees it (a
+    clear line from the viewpoint), else the plain reach plus ``unseen_penalty_m``. The
+    least look cost within the radius (a grey erosion) bounds that from below, so the
+    cells are tried in the order of the bound and each checked when it comes first."""
+    res = geometry.resolution_m
+    r_cells = goal_radius_m / res
     reach = reach_cost(g, r_cells)
     seen = np.full(g.shape, np.inf)
     if view is not None:
         reach = reach + view.unseen_penalty_m
-        seen = reach_cost(view.points.cost_m, view.view_radius_m / geometry.resolution_m)
+        seen = reach_cost(view.points.cost_m, view.view_radius_m / res)
     best = np.minimum(reach, seen)
     iy, ix = np.nonzero(frontier & np.isfinite(best))
     if len(ix) == 0:
         return None
     centres = geometry.cell_to_world(np.column_stack([ix, iy]))
     bearing = np.arctan2(centres[:, 1] - position_xy[1], centres[:, 0] - position_xy[0])
-    turn = np.abs((bearing - heading_rad + math.pi) % (2 * math.pi) - math.pi)
-    score = best[iy, ix] + heading_cost_m_per_rad * turn
-    k = int(np.argmin(score))
-    cell = (int(ix[k]), int(iy[k]))
-    if view is not None and seen[cell[1], cell[0]] <= reach[cell[1], cell[0]]:
-        lx, ly = goal_near(view.points.cost_m, cell, view.view_radius_m / geometry.resolution_m)
-        flat = int(view.points.source[ly, lx])
-        goal = (flat % geometry.width, flat // geometry.width)
-    else:
-        goal = goal_near(g, cell, r_cells)
-    return FrontierChoice(cell, goal, float(g[goal[1], goal[0]]), float(score[k]))
+    turn = heading_cost_m_per_rad * np.abs(
+        (bearing - heading_rad + math.pi) % (2 * math.pi) - math.pi
+    )
+    score = best[iy, ix] + turn
+    heap: list[tuple[float, int, tuple[int, int] | None]] = [
+        (float(score[k]), k, None) for k in range(len(ix))
+    ]
+    heapq.heapify(heap)
+    while heap:
+        bound, k, goal = heapq.heappop(heap)
+        cell = (int(ix[k]), int(iy[k]))
+        if goal is not None:
+            return FrontierChoice(cell, goal, float(g[goal[1], goal[0]]), bound)
+        plain = float(reach[cell[1], cell[0]])
+        options = [(plain, goal_near(g, cell, r_cells))] if math.isfinite(plain) else []
+        if view is not None and seen[cell[1], cell[0]] < plain:
+            found = seen_from(view, cell, res)
+            if found is not None:
+                flat = int(view.points.source[found[1][1], found[1][0]])
+                options.append((found[0], (flat % geometry.width, flat // geometry.width)))
+        if options:
+            cost, goal = min(options)
+            heapq.heappush(heap, (cost + float(turn[k]), k, goal))
+    return None

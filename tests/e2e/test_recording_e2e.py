@@ -62,6 +62,8 @@ def test_readme_entity_paths_exist(recorded):
             continue  # opinion_pool only: tests/e2e/test_room_recording.py
         if entity.startswith("world/cameras/"):
             continue  # a camera's: tests/plugins/vision/test_room_vision.py
+        if entity.startswith("world/navigation/"):
+            continue  # the explore route's: tests/e2e/test_explore.py reads all four
         if entity == "metrics/<key>":
             entity = "metrics/observed_cells"
         assert "/" + entity.lstrip("/") in present or entity in present, entity

@@ -75,6 +75,22 @@ def test_the_limit_applies_per_sensor_and_to_the_surface_windows():
     assert surface.probabilities()[10].max() <= 0.5 + 1e-6
 
 
+def test_the_limit_applies_to_the_named_sensor_only():
+    # two range sensors on one map, the limit for "ir" alone: the same far reading places a
+    # surface from "sonar" and none from "ir"
+    models = {"ir": HistogramRangeModel(FIVE, 0.1), "sonar": HistogramRangeModel(FIVE, 0.1)}
+    cfg = GlobalGridConfig(kind="global_grid", free_probability=0.3,
+                           occupied_max_range_m={"ir": 2.0})  # fmt: skip
+    gg = GlobalGridFusion(cfg, lambda: OccupancyGrid(GEO), models, DropCounter())
+    for source, y in (("ir", 0.55), ("sonar", 1.55)):
+        obs = RangeObservation(0, source, np.zeros((1, 2)), np.zeros(1), np.array([3.47]),
+                               np.ones(1, dtype=bool))  # fmt: skip
+        gg.integrate(obs, Pose2D(0.05, y, 0.0))
+    p = gg.global_map.probabilities()
+    assert p[5].max() <= 0.5 + 1e-6  # the ir row: free space only
+    assert p[15].max() > 0.54  # the sonar row: its surface placed
+
+
 def test_the_limit_needs_the_bayes_rule_and_a_positive_range():
     with pytest.raises(ValidationError, match="rule: bayes"):
         GlobalGridConfig(kind="global_grid", rule="thesis", occupied_max_range_m={"ir": 2.0})

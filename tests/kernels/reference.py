@@ -85,9 +85,7 @@ def crossed(f: Frame, t_lo: float, t_hi: float, width: int, height: int) -> list
     return [c for c in exact_chords(f, t_lo, t_hi, width, height) if c.length > CHORD_EPS]
 
 
-def free_chords(
-    f: Frame, width: int, height: int, rasterizer: str = "exhaustive"
-) -> list[Chord]:
+def free_chords(f: Frame, width: int, height: int, rasterizer: str = "exhaustive") -> list[Chord]:
     """Cells whose whole chord lies before the window start (exit <= uw + FREE_TOL); for
     ``center_point``, before the first bin centre (exit <= uw + qc/2 + FREE_TOL)."""
     start = Fraction(f.uw) + (Fraction(f.qc) / 2 if rasterizer == "center_point" else 0)

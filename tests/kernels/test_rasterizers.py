@@ -215,7 +215,9 @@ def test_exhaustive_conserves_mass_inside_the_grid(beam):
     if not (0 <= x_end < g.width and 0 <= y_end < g.height):
         return  # the window leaves the grid: mass is lost, by design
     _, mass = rasterize_beam(g, origin, angle, start, masses, q, "exhaustive")
-    assert abs(mass.sum() - sum(masses)) < 1e-12
+    # 1e-11: a beam passing within 1e-13 m of a cell corner (hypothesis 6.177 found one at
+    # 45 deg) loses a sliver of 1.4e-12 to the corner's rounding
+    assert abs(mass.sum() - sum(masses)) < 1e-11
     assert (mass >= -1e-15).all()
 
 

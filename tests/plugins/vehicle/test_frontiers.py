@@ -17,6 +17,7 @@ from plugins.vehicle.frontiers import (
     ViewReach,
     approach_headings,
     choose_frontier,
+    clear_line,
     cost_and_parents,
     cost_to_go,
     frontier_mask,
@@ -127,6 +128,8 @@ def test_approach_headings_follow_the_cheapest_path_back():
     heading = approach_headings(parent, 0.7, steps=4)
     assert heading[15, 5] == pytest.approx(0.7)  # the start keeps the car's heading
     assert heading[15, 7] == pytest.approx(0.7)  # and so do cells fewer than 4 steps out
+    assert heading[15, 9] == pytest.approx(0.0)  # 4 steps out: the direction from the start
+    assert heading[19, 9] == pytest.approx(math.pi / 4)  # 4 diagonal steps
     assert heading[15, 12] == pytest.approx(0.0)  # straight east along the row
     assert heading[22, 5] == pytest.approx(math.pi / 2)  # straight north up the column
     # east of the wall, level with the start: the path went round the wall's north end
@@ -165,7 +168,9 @@ def test_the_goal_is_a_viewpoint_short_of_the_frontier_not_the_frontier():
     front = frontier_mask(lab)
     pts = viewpoints(g, approach_headings(parent, 0.0), cm, lab == OCCUPIED, 1.8, 1.1, 0.6)
     plain = choose_frontier(front, g, geo, (0.55, 1.05), 0.0, 0.5, 1.0)
-    viewed = choose_frontier(front, g, geo, (0.55, 1.05), 0.0, 0.5, 1.0, ViewReach(pts, 0.6, 5.0))
+    viewed = choose_frontier(
+        front, g, geo, (0.55, 1.05), 0.0, 0.5, 1.0, ViewReach(pts, 0.6, 5.0, lab == OCCUPIED)
+    )
     assert plain is not None and viewed is not None
     assert plain.goal[0] >= 39  # within 0.5 m of the frontier: the nose 1.1 m beyond it
     assert viewed.frontier[0] == 44
@@ -175,18 +180,43 @@ def test_the_goal_is_a_viewpoint_short_of_the_frontier_not_the_frontier():
 
 
 def test_a_frontier_no_viewpoint_looks_at_is_still_reached_last():
-    # a dead end 0.5 m deep north of a corridor: no path arrives aimed into it from 1.8 m,
-    # so it is reached as without viewpoints, at the penalty
+    # a dead end 0.4 m deep north of a corridor: no path arrives aimed into it, and the
+    # corridor's viewpoints whose look cells lie within 0.6 m of it (aimed east along the
+    # corridor) would see it only through the wall: it is reached as without viewpoints,
+    # at the penalty (before the line-of-sight check, a viewpoint 2.1 m short of the stub's
+    # foot was chosen at 0.6 m and the frontier dropped as visited, unseen)
     geo = GridGeometry(0.1, 40, 20)
     lab = np.full(geo.shape, OCCUPIED, np.uint8)
     lab[5:8, 2:38] = EMPTY  # an east-west corridor
-    lab[8:12, 20] = EMPTY  # a one-cell stub north ...
-    lab[12, 20] = UNKNOWN  # ... ending in the unknown
+    lab[8:12, 30] = EMPTY  # a one-cell stub north ...
+    lab[12, 30] = UNKNOWN  # ... ending in the unknown
     cm = build_cost_map(lab, np.zeros(geo.shape), geo, PlannerConfig(inflation_radius_m=0.0))
     g, parent = cost_and_parents(cm, (3, 6))
     pts = viewpoints(g, approach_headings(parent, 0.0), cm, lab == OCCUPIED, 1.8, 1.1, 0.6)
     front = frontier_mask(lab)
     assert front.sum() == 1
-    got = choose_frontier(front, g, geo, (0.35, 0.65), 0.0, 0.5, 0.0, ViewReach(pts, 0.6, 5.0))
-    assert got is not None and got.frontier == (20, 11)
-    assert got.score_m == pytest.approx(reach_cost(g, 5.0)[11, 20] + 5.0)
+    seen_bound = reach_cost(pts.cost_m, 6.0)[11, 30]
+    assert seen_bound < 1.0  # a look cell within 0.6 m, through the wall
+    got = choose_frontier(
+        front, g, geo, (0.35, 0.65), 0.0, 0.5, 0.0, ViewReach(pts, 0.6, 5.0, lab == OCCUPIED)
+    )
+    assert got is not None and got.frontier == (30, 11)
+    assert got.score_m == pytest.approx(reach_cost(g, 5.0)[11, 30] + 5.0)
+    assert math.hypot(got.goal[0] - 30, got.goal[1] - 11) <= 5.0  # at the frontier itself
+    # with nothing in the way the same viewpoints count: the wall's cells made empty
+    open_lab = lab.copy()
+    open_lab[8:12, 2:38] = EMPTY
+    front2 = frontier_mask(open_lab) & front
+    seen = choose_frontier(
+        front2, g, geo, (0.35, 0.65), 0.0, 0.5, 0.0, ViewReach(pts, 0.6, 5.0, open_lab == OCCUPIED)
+    )
+    assert seen is not None and seen.score_m == pytest.approx(seen_bound)
+
+
+def test_clear_line_samples_every_half_cell():
+    blocked = np.zeros((10, 10), bool)
+    blocked[5, 5] = True
+    assert not clear_line(blocked, (2, 2), (8, 8))  # the diagonal through (5, 5)
+    assert clear_line(blocked, (2, 3), (8, 3))
+    assert not clear_line(blocked, (5, 5), (5, 5))  # the end cells count too
+    assert not clear_line(blocked, (5, 0), (5, 9))
