@@ -27,7 +27,9 @@ topics). Variants:
 - ``+ a view every tick``: step 4 at every tick, the conservative case, with ``ratio`` = its
   rate over the baseline's, timed in alternating repetitions in the same process;
 - ``+ a view every tick, 02609a1``: the same with the code before issue 4's speed work
-  (:mod:`_baseline_odometry_path`); both must end with identical poses and covariances;
+  (:mod:`_baseline_odometry_path`); the current path with ``steering_interpolation: hold``
+  (the baseline's step; the timed rows run the default, ``mean``) must end with identical
+  poses and covariances;
 - ``consume only`` / ``blackboard only`` / ``pose_track only``: the pieces on the same data.
 
 Figures: ``observations_per_s`` counts encoder observations (two per tick; the bar is
@@ -106,7 +108,9 @@ def make_stream(n: int = N_TICKS, seed: int = SEED) -> Stream:
     return out
 
 
-def _odometry(cls: type[OdometrySensor] = OdometrySensor) -> OdometrySensor:
+def _odometry(
+    cls: type[OdometrySensor] = OdometrySensor, interpolation: str = "mean"
+) -> OdometrySensor:
     context = SensorContext(
         world=None,
         true_pose=lambda stamp: Pose2D(0.0, 0.0, 0.0),
@@ -114,7 +118,8 @@ def _odometry(cls: type[OdometrySensor] = OdometrySensor) -> OdometrySensor:
         grid_resolution_m=0.1,
         config_dir=Path("."),
     )
-    return cls(OdometryConfig.model_validate({"name": "odo", "kind": "odometry"}), context)
+    config = {"name": "odo", "kind": "odometry", "steering_interpolation": interpolation}
+    return cls(OdometryConfig.model_validate(config), context)
 
 
 def _board(cls: type = Blackboard) -> Blackboard:
@@ -153,6 +158,12 @@ def _feed(
 
 def _feed_current(stream: Stream) -> PoseTrack:
     return _feed(stream, _board(), _odometry(), PoseTrack(drops=DropCounter()))
+
+
+def _feed_current_hold(stream: Stream) -> PoseTrack:
+    """The current path with the held steering reading, the baseline's step (02609a1 came
+    before ``steering_interpolation: mean``): the two must agree exactly."""
+    return _feed(stream, _board(), _odometry(interpolation="hold"), PoseTrack(drops=DropCounter()))
 
 
 def _feed_no_views(stream: Stream) -> PoseTrack:
@@ -285,7 +296,7 @@ def run() -> list[dict]:
     warm = stream[:1000]  # numba compile or cache load, outside the timed region
     if _consume(warm) != len(warm):
         raise AssertionError("the odometry did not post one pose per wheel sample")
-    if not _same_track(_feed_current(warm), _feed_baseline(warm)):
+    if not _same_track(_feed_current_hold(warm), _feed_baseline(warm)):
         raise AssertionError("the current and the baseline feed paths disagree")
     if not _same_track(_feed_no_views(warm), _feed_current(warm)):
         raise AssertionError("registering views changed the track")
