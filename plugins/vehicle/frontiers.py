@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import heapq
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
@@ -105,10 +105,20 @@ def approach_headings(parent: np.ndarray, start_heading_rad: float, steps: int =
 @dataclass(frozen=True, slots=True)
 class Viewpoints:
     """Per look cell (``(height, width)``): the least path cost (m, ``inf`` where no
-    viewpoint looks) of a viewpoint aimed at it, and that viewpoint's flat cell index."""
+    viewpoint looks) of a viewpoint aimed at it, and that viewpoint's flat cell index; and
+    every viewpoint, sorted by look cell (flat) and cost: ``look``, ``cost``, ``src``."""
 
     cost_m: np.ndarray
     source: np.ndarray
+    look: np.ndarray = field(default_factory=lambda: np.empty(0, np.int64))
+    cost: np.ndarray = field(default_factory=lambda: np.empty(0))
+    src: np.ndarray = field(default_factory=lambda: np.empty(0, np.int64))
+
+    def aimed_at(self, look_flat: int) -> tuple[np.ndarray, np.ndarray]:
+        """``(costs, flat source cells)`` of every viewpoint aimed at that look cell,
+        cheapest first."""
+        lo, hi = np.searchsorted(self.look, [look_flat, look_flat + 1])
+        return self.cost[lo:hi], self.src[lo:hi]
 
 
 def viewpoints(
@@ -144,13 +154,18 @@ def viewpoints(
 
     ok = np.ones(len(ix), bool)
     n = int(math.ceil(view_distance_m / (0.5 * geo.resolution_m)))
+    px, py = ix, iy
     for d_m in np.linspace(view_distance_m / n, view_distance_m, n):
         # every half cell out to the look cell: inside the grid, no decided-occupied cell
-        # in the way of the beams, and out to the bumper no forbidden one for the body
+        # in the way of the beams, and out to the bumper no forbidden one for the body; a
+        # diagonal step also tests both cells beside it (no slipping between the corners
+        # of a diagonal wall)
         sx, sy = ahead(float(d_m))
         ok &= (sx >= 0) & (sy >= 0) & (sx < w) & (sy < h)
         sx, sy = np.clip(sx, 0, w - 1), np.clip(sy, 0, h - 1)
-        ok &= ~(cost_map.forbidden if d_m <= body_m else blocked)[sy, sx]
+        bad = cost_map.forbidden if d_m <= body_m else blocked
+        ok &= ~bad[sy, sx] & ~bad[py, sx] & ~bad[sy, px]
+        px, py = sx, sy
     lx, ly = ahead(view_distance_m)
     if not ok.any():
         return Viewpoints(cost.reshape(h, w), source.reshape(h, w))
@@ -163,7 +178,7 @@ def viewpoints(
     first[1:] = look[1:] != look[:-1]
     cost[look[first]] = vc[first]
     source[look[first]] = src[first]
-    return Viewpoints(cost.reshape(h, w), source.reshape(h, w))
+    return Viewpoints(cost.reshape(h, w), source.reshape(h, w), look, vc, src)
 
 
 def disc(radius_cells: float) -> np.ndarray:
@@ -218,21 +233,26 @@ class ViewReach:
 
 def clear_line(blocked: np.ndarray, a: tuple[int, int], b: tuple[int, int]) -> bool:
     """Whether the segment between the centres of cells ``a`` and ``b`` (``(ix, iy)``)
-    crosses no ``blocked`` cell, sampled every half cell (both ends included)."""
+    crosses no ``blocked`` cell, sampled every half cell (both ends included); where two
+    samples are diagonal neighbours both cells beside the step are tested too, so the line
+    cannot slip between the corners of a diagonal wall (conservative: a line passing a
+    corner exactly counts as blocked)."""
     (ax, ay), (bx, by) = a, b
     n = int(math.ceil(2.0 * math.hypot(bx - ax, by - ay))) + 1
     t = np.linspace(0.0, 1.0, n)
     xs = np.floor(ax + 0.5 + t * (bx - ax)).astype(np.int64)
     ys = np.floor(ay + 0.5 + t * (by - ay)).astype(np.int64)
-    return not bool(blocked[ys, xs].any())
+    if blocked[ys, xs].any():
+        return False
+    return not bool(blocked[ys[1:], xs[:-1]].any() or blocked[ys[:-1], xs[1:]].any())
 
 
 def seen_from(
     view: ViewReach, cell: tuple[int, int], resolution_m: float
-) -> tuple[float, tuple[int, int]] | None:
-    """The cheapest look cell within ``view_radius_m`` of frontier ``cell`` whose viewpoint
-    has a clear line to it (the beams reach it): ``(viewpoint cost m, look cell (ix, iy))``,
-    or None."""
+) -> tuple[float, int] | None:
+    """The cheapest viewpoint aimed at a look cell within ``view_radius_m`` of frontier
+    ``cell`` with a clear line to it (the beams reach it): ``(its cost m, its flat cell
+    index)``, or None."""
     r = view.view_radius_m / resolution_m
     ix, iy = cell
     h = int(math.floor(r))
@@ -243,11 +263,18 @@ def seen_from(
     yy, xx = np.mgrid[y0:y1, x0:x1]
     ok = np.isfinite(win) & (np.hypot(xx - ix, yy - iy) <= r + 1e-9)
     width = cost.shape[1]
-    for k in np.argsort(win[ok], kind="stable"):
-        look = (int(xx[ok][k]), int(yy[ok][k]))
-        flat = int(view.points.source[look[1], look[0]])
+    costs, srcs = [], []
+    for lx, ly in zip(xx[ok].tolist(), yy[ok].tolist(), strict=True):
+        c, sr = view.points.aimed_at(ly * width + lx)  # every viewpoint aimed there
+        costs.append(c)
+        srcs.append(sr)
+    if not costs:
+        return None
+    all_c, all_s = np.concatenate(costs), np.concatenate(srcs)
+    for k in np.argsort(all_c, kind="stable"):
+        flat = int(all_s[k])
         if clear_line(view.blocked, (flat % width, flat // width), cell):
-            return float(win[ok][k]), look
+            return float(all_c[k]), flat
     return None
 
 
@@ -301,7 +328,7 @@ def choose_frontier(
         if view is not None and seen[cell[1], cell[0]] < plain:
             found = seen_from(view, cell, res)
             if found is not None:
-                flat = int(view.points.source[found[1][1], found[1][0]])
+                flat = found[1]
                 options.append((found[0], (flat % geometry.width, flat // geometry.width)))
         if options:
             cost, goal = min(options)

@@ -220,3 +220,50 @@ def test_clear_line_samples_every_half_cell():
     assert clear_line(blocked, (2, 3), (8, 3))
     assert not clear_line(blocked, (5, 5), (5, 5))  # the end cells count too
     assert not clear_line(blocked, (5, 0), (5, 9))
+
+
+def test_clear_line_does_not_slip_between_the_corners_of_a_diagonal_wall():
+    blocked = np.zeros((10, 10), bool)
+    for i in range(10):
+        blocked[i, 9 - i] = True  # an 8-connected wall from (9, 0) to (0, 9)
+    assert not clear_line(blocked, (0, 0), (9, 9))  # half-cell samples step (4,4) -> (5,5)
+    assert not clear_line(blocked, (0, 0), (6, 8))
+    assert clear_line(blocked, (0, 0), (3, 4))  # short of it
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_the_viewpoint_choice_is_the_exact_least_score(seed):
+    # random walls, unknown patches and penalties: choose_frontier's score equals a brute
+    # force over every frontier cell of min(plain reach + penalty, the cheapest viewpoint
+    # aimed within the radius whose line to the cell is clear) + the heading term
+    rng = np.random.default_rng(seed)
+    geo = GridGeometry(0.1, 40, 30)
+    lab = rng.choice([EMPTY, OCCUPIED, UNKNOWN], size=geo.shape, p=[0.75, 0.1, 0.15])
+    lab = lab.astype(np.uint8)
+    lab[12:18, 2:8] = EMPTY
+    cm = build_cost_map(
+        lab, rng.uniform(0, 0.5, geo.shape), geo, PlannerConfig(inflation_radius_m=0.0)
+    )
+    g, parent = cost_and_parents(cm, (4, 15))
+    blocked = lab == OCCUPIED
+    pts = viewpoints(g, approach_headings(parent, 0.3, 3), cm, blocked, 0.9, 0.2, 0.2)
+    front = frontier_mask(lab)
+    view = ViewReach(pts, 0.5, 3.0, blocked)
+    got = choose_frontier(front, g, geo, (0.45, 1.55), 0.3, 0.3, 0.7, view)
+    reach = reach_cost(g, 3.0) + 3.0
+    best = math.inf
+    for iy, ix in zip(*np.nonzero(front), strict=True):
+        true = reach[iy, ix]
+        for look, cost, src in zip(pts.look, pts.cost, pts.src, strict=True):
+            lx, ly = int(look) % geo.width, int(look) // geo.width
+            if abs(lx - ix) > 5 or abs(ly - iy) > 5 or math.hypot(lx - ix, ly - iy) > 5 + 1e-9:
+                continue
+            if cost < true and clear_line(blocked, (int(src) % 40, int(src) // 40), (ix, iy)):
+                true = cost
+        bearing = math.atan2((iy + 0.5) * 0.1 - 1.55, (ix + 0.5) * 0.1 - 0.45)
+        turn = abs((bearing - 0.3 + math.pi) % (2 * math.pi) - math.pi)
+        best = min(best, true + 0.7 * turn)
+    if not math.isfinite(best):
+        assert got is None
+    else:
+        assert got is not None and got.score_m == pytest.approx(best, abs=1e-5)
