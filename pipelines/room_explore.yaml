@@ -6,8 +6,8 @@
 # the IR array aimed at the frontier, not the frontier itself (plugins/vehicle/frontiers.py).
 # Fusion as pipelines/room.yaml: the surface windows, the readings beyond 2 m as free space
 # only, the wheel-scale calibration (the exploring car turns through about two net turns in
-# a run, so the wheel's scale error turns into heading: without the calibration 7 of seeds
-# 0-9 meet the accuracy bar, with it all; plugins/vehicle/README.md).
+# a run, so the wheel's scale error turns into heading: without the calibration 6 of seeds
+# 0-9 meet the accuracy bar, with it 9; plugins/vehicle/README.md).
 # The plan, the goal, the frontier and the vehicle's path go to rerun under world/navigation.
 name: room_explore
 description: "Frontier-based exploration of the furnished room with IR avoidance (issue 9)"
@@ -28,7 +28,7 @@ vehicle:
     speed_m_s: 0.3
     lookahead_m: 0.8
     bounds_m: [9.4, 7.3, 15.6, 12.7]   # the room's inside: the door leads out into the world
-    time_limit_s: 240.0               # seeds 0-19 finish in 127-218 s (plugins/vehicle/README.md)
+    time_limit_s: 240.0               # seeds 0-19 finish in 129-227 s but one (plugins/vehicle/README.md)
   avoidance:
     sensor: ir
     margin_m: 0.15

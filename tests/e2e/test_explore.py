@@ -5,7 +5,7 @@ Must show: no collision, at least 90 % of the room's free cells observed (the gr
 ``framework/sim/ground_truth.py`` inside the walls, the grid's ``observed`` mask), the
 thresholded map meeting the room experiment's accuracy bar (0.95 of the decided observed
 cells); the time, the path length and the accuracy are printed. The pipeline as shipped
-(seed 0: ends at about 175 s of its 240 s limit)."""
+(seed 0: ends at about 179 s of its 240 s limit)."""
 
 from __future__ import annotations
 
