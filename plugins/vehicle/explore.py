@@ -407,11 +407,11 @@ class ExploreRoute(RouteSource):
         view = None
         if c.view_distance_m is not None:
             heading = approach_headings(parent, map_pose.theta, c.approach_steps)
+            blocked = labels == OCCUPIED
             points = viewpoints(
-                g, heading, cm, labels == OCCUPIED, c.view_distance_m, self.rect[1],
-                c.min_goal_travel_m,
-            )  # fmt: skip
-            view = ViewReach(points, c.view_radius_m, c.unseen_penalty_m, labels == OCCUPIED)
+                g, heading, cm, blocked, c.view_distance_m, self.rect[1], c.min_goal_travel_m
+            )
+            view = ViewReach(points, c.view_radius_m, c.unseen_penalty_m, blocked)
         return choose_frontier(
             frontier, g, geo, (map_pose.x, map_pose.y), map_pose.theta,
             c.goal_radius_m, self.heading_cost, view,

@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import heapq
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
@@ -105,14 +105,13 @@ def approach_headings(parent: np.ndarray, start_heading_rad: float, steps: int =
 @dataclass(frozen=True, slots=True)
 class Viewpoints:
     """Per look cell (``(height, width)``): the least path cost (m, ``inf`` where no
-    viewpoint looks) of a viewpoint aimed at it, and that viewpoint's flat cell index; and
-    every viewpoint, sorted by look cell (flat) and cost: ``look``, ``cost``, ``src``."""
+    viewpoint looks) of a viewpoint aimed at it; and every viewpoint, sorted by look cell
+    (flat index) and cost: ``look``, ``cost`` (m), ``src`` (its own flat cell index)."""
 
     cost_m: np.ndarray
-    source: np.ndarray
-    look: np.ndarray = field(default_factory=lambda: np.empty(0, np.int64))
-    cost: np.ndarray = field(default_factory=lambda: np.empty(0))
-    src: np.ndarray = field(default_factory=lambda: np.empty(0, np.int64))
+    look: np.ndarray
+    cost: np.ndarray
+    src: np.ndarray
 
     def aimed_at(self, look_flat: int) -> tuple[np.ndarray, np.ndarray]:
         """``(costs, flat source cells)`` of every viewpoint aimed at that look cell,
@@ -140,9 +139,9 @@ def viewpoints(
     h, w = g.shape
     iy, ix = np.nonzero(np.isfinite(g) & np.isfinite(heading) & (g >= min_travel_m))
     cost = np.full(h * w, np.inf)
-    source = np.full(h * w, -1, dtype=np.int64)
+    none = Viewpoints(cost.reshape(h, w), np.empty(0, np.int64), np.empty(0), np.empty(0, np.int64))
     if len(ix) == 0:
-        return Viewpoints(cost.reshape(h, w), source.reshape(h, w))
+        return none
     th = heading[iy, ix]
     c, s = np.cos(th), np.sin(th)
 
@@ -168,7 +167,7 @@ def viewpoints(
         px, py = sx, sy
     lx, ly = ahead(view_distance_m)
     if not ok.any():
-        return Viewpoints(cost.reshape(h, w), source.reshape(h, w))
+        return none
     look = ly[ok] * w + lx[ok]
     vc = g[iy[ok], ix[ok]]
     src = iy[ok] * w + ix[ok]
@@ -177,8 +176,7 @@ def viewpoints(
     first = np.ones(len(look), bool)
     first[1:] = look[1:] != look[:-1]
     cost[look[first]] = vc[first]
-    source[look[first]] = src[first]
-    return Viewpoints(cost.reshape(h, w), source.reshape(h, w), look, vc, src)
+    return Viewpoints(cost.reshape(h, w), look, vc, src)
 
 
 def disc(radius_cells: float) -> np.ndarray:

@@ -146,8 +146,9 @@ def test_a_viewpoint_is_aimed_along_its_arrival_heading_with_the_bumper_and_beam
     pts = viewpoints(g, heading, cm, lab == OCCUPIED, 1.8, 1.1, min_travel_m=0.6)
     # look cell 18 cells east of its viewpoint, along row 10
     assert pts.cost_m[10, 5 + 18] == np.inf  # the start itself is no viewpoint (min travel)
-    src = int(pts.source[10, 12 + 18])
-    assert (src % geo.width, src // geo.width) == (12, 10)
+    costs, srcs = pts.aimed_at(10 * geo.width + 12 + 18)
+    assert (int(srcs[0]) % geo.width, int(srcs[0]) // geo.width) == (12, 10)  # the cheapest
+    assert list(costs) == sorted(costs)
     assert pts.cost_m[10, 30] == pytest.approx(g[10, 12])
     # a wall at column 40: no viewpoint looks through it, none has its bumper in it
     lab[:, 40] = OCCUPIED
@@ -155,7 +156,7 @@ def test_a_viewpoint_is_aimed_along_its_arrival_heading_with_the_bumper_and_beam
     g, parent = cost_and_parents(cm, (5, 10))
     pts = viewpoints(g, approach_headings(parent, 0.0), cm, lab == OCCUPIED, 1.8, 1.1, 0.6)
     assert not np.isfinite(pts.cost_m[:, 41:]).any()
-    cols = [int(s) % geo.width for s in pts.source[np.isfinite(pts.cost_m)]]
+    cols = [int(s) % geo.width for s in pts.src]
     assert max(cols) + 11 < 40  # every bumper stays west of the wall
 
 
