@@ -247,10 +247,14 @@ def apply_beams(
         r_code,
         u_code,
     )
+    if threads == 2 and merge == "increments" and len(beams) >= 2:
+        return _apply_two_cores_balanced(args, beams, g)  # the split is found as it runs
     if threads != 1 and rule == "bayes" and (threads == 2 or _may_pay(beams, g)):
         plan = plan_threads(g, beams, rule, threads, merge)
         if plan.threads == 2:
-            return _apply_two_cores(args, beams, g, plan, merge)
+            if merge == "increments":
+                return _apply_two_cores_balanced(args, beams, g)
+            return _apply_two_cores(args, beams, g, plan)
     fs, ks = _scratch(beams.masses.shape[1], beams.bin_width_m / g.resolution_m, g.width, g.height)
     return int(_k.apply_beams_kernel(*args, fs, ks))
 
@@ -419,10 +423,10 @@ _LMIN_ARG = 14  # the kernel's log-odds clamps (lmin, lmax) are arguments 14 and
 
 @dataclass
 class _Handover:
-    """What the two threads of a batch share: the merge's ``box`` (found by the second core
-    when the plan has none, after its beams) and, for summed increments, the ``barrier``
-    both pass once their beams are done, before each merges half the box (broken when
-    either thread's part fails: then nothing is merged)."""
+    """What the two threads of a batch share: for composed maps the merge's ``box`` (found
+    by the second core when the plan has none, after its beams); for summed increments the
+    ``barrier`` both pass once their beams are done, before each merges half the box
+    (broken when either thread's part fails: then nothing is merged)."""
 
     box: tuple[int, int, int, int] | None
     barrier: threading.Barrier | None = None
@@ -442,10 +446,11 @@ def _merge_increments(
     clamps: tuple,
 ) -> None:
     """:func:`framework.kernels._beam_update.merge_increments` of the box ``rows`` (rows,
-    then columns) on the 2-D grid and private arrays, as the flat views it takes."""
+    then columns) on the 2-D grid and private arrays, as the flat views it takes; the
+    ``clamps`` (log-odds) as float32."""
     flat = (lo.reshape(-1), obs.reshape(-1).view(np.uint8), inc.reshape(-1),
             touched.reshape(-1).view(np.uint8))  # fmt: skip
-    _k.merge_increments(*flat, lo.shape[1], *rows, *clamps)
+    _k.merge_increments(*flat, lo.shape[1], *rows, np.float32(clamps[0]), np.float32(clamps[1]))
 
 
 def _halves(box: tuple[int, int, int, int]) -> tuple[tuple, tuple]:
@@ -463,25 +468,12 @@ def _second_core(
     beams: BeamBatch,
     split: int,
     hand: _Handover,
-    clamps: tuple,
 ) -> int:
-    """The pool thread's side of a batch: its beams into the private arrays, the merge box
-    if the plan has none, then for summed increments (the handover has a barrier only then;
-    once both parts are done) its half of the merge. If its part fails, the barrier is
-    broken, so that the first thread does not wait for it (and merges nothing)."""
-    try:
-        total = _compose_part(args, priv, pobs, g)
-        if hand.box is None:  # after the beams: they start sooner, and only the merge needs it
-            hand.box = _box(beams, g, split)
-    except BaseException:
-        hand.release()
-        raise
-    if hand.barrier is not None:
-        try:
-            hand.barrier.wait()
-        except threading.BrokenBarrierError:  # the first thread's part failed: merge nothing
-            return total
-        _merge_increments(args[0], args[1], priv, pobs, _halves(hand.box)[1], clamps)
+    """The pool thread's side of a composed batch: its beams into the composed maps, then
+    the merge box if the plan has none."""
+    total = _compose_part(args, priv, pobs, g)
+    if hand.box is None:  # after the beams: they start sooner, and only the merge needs it
+        hand.box = _box(beams, g, split)
     return total
 
 
@@ -500,50 +492,181 @@ def _join(far: Future) -> int:
     return int(far.result())
 
 
-def _apply_two_cores(
-    args: tuple, beams: BeamBatch, g: GridGeometry, plan: ThreadPlan, merge: Merge = "composed"
-) -> int:
-    """Beams ``0:split`` on this thread into the grid, beams ``split:`` at the same time on
-    the pool's thread into private arrays, then those applied to the grid: composed maps
-    give every cell its clamped updates in batch order, as on one core (sums rounded in
-    another order); summed increments are added and clamped once (see :func:`apply_beams`),
-    each core merging half the box's rows."""
+def _apply_two_cores(args: tuple, beams: BeamBatch, g: GridGeometry, plan: ThreadPlan) -> int:
+    """``merge="composed"``: beams ``0:split`` on this thread into the grid, beams ``split:``
+    at the same time on the pool's thread into composed maps, then those applied to the
+    grid: every cell gets its clamped updates in batch order, as on one core (sums rounded
+    in another order). The split is fixed: the maps cost more per cell than the grid does
+    (:data:`COMPOSE_COST`), and composing a part in front of another would cost a merge."""
     lo, obs = args[0], args[1]
-    n = len(beams)
-    far_args = _beam_slice(args, plan.split, n)
-    clamps = (np.float32(args[_LMIN_ARG]), np.float32(args[_LMIN_ARG + 1]))
-    if merge == "composed":
-        priv, pobs = _composed_maps(lo.shape)
-        # dirty until merged: maps left composed by an interrupted call are built anew
-        _PRIVATE.dirty = True
-    else:
-        priv, pobs = _increment_grids(lo.shape)
-        _PRIVATE.inc_dirty = True
-        far_args = far_args[:_LMIN_ARG] + (-math.inf, math.inf) + far_args[_LMIN_ARG + 2 :]
-    hand = _Handover(plan.box, threading.Barrier(2) if merge == "increments" else None)
-    far = _pool().submit(_second_core, far_args, priv, pobs, g, beams, plan.split, hand, clamps)
+    far_args = _beam_slice(args, plan.split, len(beams))
+    priv, pobs = _composed_maps(lo.shape)
+    _PRIVATE.dirty = True  # until merged: maps left composed by an interrupted call are rebuilt
+    hand = _Handover(plan.box)
+    far = _pool().submit(_second_core, far_args, priv, pobs, g, beams, plan.split, hand)
     try:
         fs, ks = _scratch(beams.masses.shape[1], beams.bin_width_m / g.resolution_m, g.width,
                           g.height)  # fmt: skip
         total = int(_k.apply_beams_kernel(*_beam_slice(args, 0, plan.split), fs, ks))
-        if hand.barrier is not None:
-            hand.barrier.wait()  # broken if the second core's part failed
-            assert hand.box is not None
-            _merge_increments(lo, obs, priv, pobs, _halves(hand.box)[0], clamps)
     except BaseException:
-        # this part failed or was interrupted (at the barrier too): release the second core,
-        # raise its own error if it had one; the private arrays stay dirty, built anew
-        hand.release()
+        # this part failed or was interrupted: wait for the second core (raising its own
+        # error if it had one); the maps stay dirty, built anew
         _join(far)
         raise
     total_far = _join(far)
     assert hand.box is not None
-    if merge == "increments":
-        _PRIVATE.inc_dirty = False
-    else:
-        _k.merge_composed(lo, obs, priv, *hand.box)
-        _PRIVATE.dirty = False
+    _k.merge_composed(lo, obs, priv, *hand.box)
+    _PRIVATE.dirty = False
     return total + total_far
+
+
+CLAIM_MIN_BEAMS = 256
+"""The smallest share of a batch a core claims at a time (:class:`_Claims`): a kernel call
+costs a few microseconds, 256 beams about 60."""
+
+
+class _Claims:
+    """The unclaimed beams ``lo:hi`` of a balanced two-core batch: this thread claims from
+    the front, the second core from the back, a quarter of what is left at a time (at least
+    :data:`CLAIM_MIN_BEAMS`), until the two meet at ``lo == hi``: the split. ``started``
+    once the second core has checked in; ``closed`` when this thread found every beam
+    claimed before it did (it then claims nothing and touches nothing)."""
+
+    def __init__(self, n: int, min_beams: int = CLAIM_MIN_BEAMS) -> None:
+        self.lo, self.hi, self.min_beams = 0, n, min_beams
+        self.started = self.closed = False
+        self._lock = threading.Lock()
+        self._box_lock = threading.Lock()
+        self._box: tuple[int, int, int, int] | None = None
+
+    def _size(self) -> int:
+        return min(self.hi - self.lo, max(self.min_beams, (self.hi - self.lo) // 4))
+
+    def front(self) -> tuple[int, int] | None:
+        with self._lock:
+            if self.lo >= self.hi:
+                return None
+            b0 = self.lo
+            self.lo += self._size()
+            return b0, self.lo
+
+    def back(self) -> tuple[int, int] | None:
+        with self._lock:
+            if self.lo >= self.hi:
+                return None
+            b1 = self.hi
+            self.hi -= self._size()
+            return self.hi, b1
+
+    def split_box(self, beams: BeamBatch, g: GridGeometry) -> tuple[int, int, int, int]:
+        """The merge box of the beams from the split on (:func:`_box`), once both cores are
+        done claiming: computed by whichever core asks first (the other would be waiting
+        for it anyway)."""
+        with self._box_lock:
+            if self._box is None:
+                self._box = _box(beams, g, self.hi)
+            return self._box
+
+    def abandon(self) -> None:
+        """Leave the unclaimed beams unclaimed: a part failed or was interrupted."""
+        with self._lock:
+            self.hi = min(self.hi, self.lo)
+
+    def check_in(self) -> bool:
+        """The second core's start: False if this thread has already closed the batch."""
+        with self._lock:
+            self.started = not self.closed
+            return self.started
+
+    def close_unless_started(self) -> bool:
+        """This thread's end of claiming: True if every beam is claimed and the second core
+        has not checked in (it never will now), so there is nothing to wait for or merge."""
+        with self._lock:
+            self.closed = not self.started and self.lo >= self.hi
+            return self.closed
+
+
+def _second_core_balanced(
+    args: tuple,
+    inc: np.ndarray,
+    touched: np.ndarray,
+    g: GridGeometry,
+    beams: BeamBatch,
+    claims: _Claims,
+    hand: _Handover,
+    clamps: tuple,
+) -> int:
+    """The pool thread's side of a balanced batch: claims from the back, summing their
+    increments into the private grid, then (once both cores are done) its half of the
+    merge. Nothing at all if the batch was closed before it started."""
+    if not claims.check_in():
+        return 0
+    total = 0
+    try:
+        while (part := claims.back()) is not None:
+            total += _compose_part(_beam_slice(args, *part), inc, touched, g)
+    except BaseException:
+        claims.abandon()
+        hand.release()
+        raise
+    assert hand.barrier is not None
+    if claims.hi < len(beams):
+        box = claims.split_box(beams, g)  # while the other core may still be working
+    try:
+        hand.barrier.wait()
+    except threading.BrokenBarrierError:  # the first thread's part failed: merge nothing
+        return total
+    if claims.hi < len(beams):
+        _merge_increments(args[0], args[1], inc, touched, _halves(box)[1], clamps)
+    return total
+
+
+def _apply_two_cores_balanced(
+    args: tuple, beams: BeamBatch, g: GridGeometry, claims: _Claims | None = None
+) -> int:
+    """``merge="increments"`` with the split found while the batch runs (:class:`_Claims`):
+    this thread applies beams from the front to the grid, in order, the second core sums
+    the increments of beams from the back into its private grid, until they meet; then the
+    sums are added over the box of the beams from the split on and clamped once, each core
+    merging half its rows (the semantics of :func:`apply_beams`'s ``"increments"``). A
+    split fixed in advance from estimated costs left one core waiting for the other
+    whenever the estimate, the second core's wake-up or the machine was off: on the room
+    benchmark the second part took 2.3 to 3.6 ms against 2.2 to 2.7 ms for the first.
+    ``claims`` (tests) fixes how the beams are claimed."""
+    lo, obs = args[0], args[1]
+    n = len(beams)
+    inc, touched = _increment_grids(lo.shape)
+    _PRIVATE.inc_dirty = True  # until merged: arrays left by an interrupted call are rebuilt
+    far_args = args[:_LMIN_ARG] + (-math.inf, math.inf) + args[_LMIN_ARG + 2 :]
+    claims = _Claims(n) if claims is None else claims
+    hand = _Handover(None, threading.Barrier(2))
+    clamps = (args[_LMIN_ARG], args[_LMIN_ARG + 1])  # float32 values, as Python floats
+    far = _pool().submit(_second_core_balanced, far_args, inc, touched, g, beams, claims, hand,
+                         clamps)  # fmt: skip
+    total = 0
+    try:
+        fs, ks = _scratch(beams.masses.shape[1], beams.bin_width_m / g.resolution_m, g.width,
+                          g.height)  # fmt: skip
+        while (part := claims.front()) is not None:
+            total += int(_k.apply_beams_kernel(*_beam_slice(args, *part), fs, ks))
+        if claims.close_unless_started():
+            _PRIVATE.inc_dirty = False  # the second core will touch nothing
+            return total
+        assert hand.barrier is not None
+        hand.barrier.wait()  # broken if the second core's part failed
+        if claims.hi < n:  # the box is usually found by the second core, before the barrier
+            _merge_increments(lo, obs, inc, touched, _halves(claims.split_box(beams, g))[0],
+                              clamps)  # fmt: skip
+    except BaseException:
+        # failed or interrupted (at the barrier too): the second core stops claiming and
+        # merges nothing; its error, if it had one, is raised here
+        claims.abandon()
+        hand.release()
+        _join(far)
+        raise
+    total += _join(far)
+    _PRIVATE.inc_dirty = False
+    return total
 
 
 _SCRATCH = threading.local()
@@ -674,4 +797,8 @@ def warm_up(
             np.repeat(beam.n_bins, 2), 0.1,
         )  # fmt: skip
         apply_beams(grid, two, rasterizer=rasterizer, rule=rule, threads=2, merge=merge)
+        if merge == "increments":  # a batch this small stays on one core: merge by hand
+            inc, touched = np.zeros(grid.log_odds.shape, np.float32), np.zeros_like(grid.observed)
+            _merge_increments(grid.log_odds, grid.observed, inc, touched,
+                              _box(two, grid.geometry, 1), grid.clamp_log_odds)  # fmt: skip
     rasterize_beam(grid.geometry, (0.05, 0.05), 0.3, 0.1, [0.5, 0.5], 0.1, rasterizer)

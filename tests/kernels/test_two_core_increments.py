@@ -10,6 +10,7 @@ differs from one core's by design; the merge itself is tested cell by cell."""
 from __future__ import annotations
 
 import dataclasses
+import threading
 
 import numpy as np
 import pytest
@@ -82,6 +83,52 @@ def test_a_lost_update_would_show_far_above_the_rounding():
     assert np.abs(lost.log_odds - one.log_odds).max() > 20 * ROUNDING
 
 
+class FixedSplit(bu._Claims):
+    """Claims that split the batch at ``split`` whatever the timing: this thread claims
+    ``0:split`` at once, the second core ``split:n``."""
+
+    def __init__(self, n: int, split: int) -> None:
+        super().__init__(n)
+        self.n, self.split = n, split
+
+    def front(self):
+        with self._lock:
+            if self.lo >= self.split:
+                return None
+            self.lo = self.split
+            return 0, self.split
+
+    def back(self):
+        with self._lock:
+            if self.hi <= self.split:
+                return None
+            self.hi = self.split
+            return self.split, self.n
+
+
+class SecondCoreFirst(bu._Claims):
+    """The balanced claims (``min_beams`` at a time), with this thread's first claim held
+    until the second core has checked in, so that both cores take part."""
+
+    def __init__(self, n: int, min_beams: int) -> None:
+        super().__init__(n, min_beams)
+        self.arrived = threading.Event()
+
+    def check_in(self) -> bool:
+        ok = super().check_in()
+        self.arrived.set()
+        return ok
+
+    def front(self):
+        assert self.arrived.wait(30)
+        return super().front()
+
+
+def balanced(grid, batch, claims, rasterizer="center_point"):
+    args = _args(grid, batch, rasterizer)  # free p 0.3
+    return bu._apply_two_cores_balanced(args, batch, grid.geometry, claims)
+
+
 @pytest.mark.parametrize("rasterizer", RASTERIZERS)
 def test_every_split_gives_the_one_core_grid_and_resets_the_private_grid(rasterizer):
     geometry = GridGeometry(0.1, 31, 23)
@@ -89,16 +136,51 @@ def test_every_split_gives_the_one_core_grid_and_resets_the_private_grid(rasteri
     grid = moderate_grid(geometry, 1)
     one = grid.copy()
     n_one = apply_beams(one, batch, rasterizer=rasterizer, threads=1)
-    for split in range(1, len(batch)):
-        # the box given, and found by the second core (None)
-        for box in (bu._box(batch, geometry, split), None):
-            plan = bu.ThreadPlan(2, split, (0.0, 0.0), box)
-            two = grid.copy()
-            args = _args(two, batch, rasterizer)
-            n_two = bu._apply_two_cores(args, batch, geometry, plan, "increments")
-            assert_same_updates(one, two, n_one, n_two)
-            inc, touched = bu._increment_grids(geometry.shape)
-            assert not inc.any() and not touched.any()  # the merge reset all of it
+    for split in range(1, len(batch) + 1):
+        two = grid.copy()
+        n_two = balanced(two, batch, FixedSplit(len(batch), split), rasterizer)
+        assert_same_updates(one, two, n_one, n_two)
+        inc, touched = bu._increment_grids(geometry.shape)
+        assert not inc.any() and not touched.any()  # the merge reset all of it
+
+
+@pytest.mark.parametrize("min_beams", [1, 3, 8])
+def test_balanced_claims_from_both_ends_give_the_one_core_grid(min_beams):
+    # both cores claim a few beams at a time until they meet: wherever that is, no update
+    # is lost or doubled (the second core's claims come from the back, out of batch order)
+    geometry = GridGeometry(0.1, 60, 45)
+    batch = unclamped_batch(12, 200, geometry, False)
+    grid = moderate_grid(geometry, 4)
+    one = grid.copy()
+    n_one = apply_beams(one, batch, threads=1)
+    for _ in range(3):
+        claims = SecondCoreFirst(len(batch), min_beams)
+        two = grid.copy()
+        n_two = balanced(two, batch, claims)
+        assert claims.started and 0 < claims.hi < len(batch)  # both cores took beams
+        assert_same_updates(one, two, n_one, n_two)
+
+
+def test_a_batch_the_first_core_finishes_alone_is_exactly_one_cores(monkeypatch):
+    # the pool's thread is busy, so this thread claims every beam: it closes the batch,
+    # returns without waiting, and the second core, once free, touches nothing
+    geometry = GridGeometry(0.1, 60, 45)
+    batch = scans(geometry, 2, seed=3)
+    grid = start_grid(geometry, 2, 0.005)
+    one = grid.copy()
+    n_one = apply_beams(one, batch, threads=1)
+    gate = threading.Event()
+    busy = bu._pool().submit(gate.wait, 30)
+    two = grid.copy()
+    n_two = apply_beams(two, batch, threads=2, merge="increments")
+    gate.set()
+    busy.result()
+    bu._pool().submit(int).result()  # the closed batch's task has run by now
+    np.testing.assert_array_equal(two.log_odds, one.log_odds)  # bit for bit, clamps too
+    np.testing.assert_array_equal(two.observed, one.observed)
+    assert n_two == n_one
+    inc, touched = bu._increment_grids(geometry.shape)
+    assert not inc.any() and not touched.any()
 
 
 def test_the_merge_adds_and_clamps_touched_cells_and_leaves_the_rest_bit_for_bit():
@@ -136,9 +218,8 @@ def test_with_clamps_binding_the_second_part_is_added_and_clamped_once():
     geometry = GridGeometry(0.1, 60, 45)
     batch = scans(geometry, 3, seed=5)
     grid = start_grid(geometry, 2, 0.005)
-    plan = bu.ThreadPlan(2, 540, (0.0, 0.0), None)
     two = grid.copy()
-    bu._apply_two_cores(_args(two, batch), batch, geometry, plan, "increments")
+    balanced(two, batch, FixedSplit(len(batch), 540))
     fields = ("origins_m", "angles_rad", "window_start_m", "masses", "n_bins")
     first = dataclasses.replace(batch, **{f: getattr(batch, f)[:540] for f in fields})
     second = dataclasses.replace(batch, **{f: getattr(batch, f)[540:] for f in fields})
