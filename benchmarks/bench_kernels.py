@@ -17,7 +17,8 @@ repetition could make a whole row, or one side of a two-core ratio, slow or fast
 Two cores (``threads=2``, ``bayes`` only), both merges: ``composed`` (the second core
 composes the later part of the batch into per-cell clamp maps, merged after; grids equal to
 one core's up to float32 rounding, checked) and ``increments`` (it sums its part's
-increments into a private grid, added and clamped once; counts and ``observed`` checked
+increments into a private grid, added and clamped once, the two cores claiming beams from
+either end of the batch until they meet; counts and ``observed`` checked
 equal, the largest log-odds difference to one core printed: the clamps bind on this
 workload). The one-core and two-core runs alternate repetition by repetition, so
 both see the same machine load; the row's ``ratio`` is the median one-core time over the

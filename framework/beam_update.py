@@ -200,11 +200,14 @@ def apply_beams(
     ``merge`` chooses how the second core's part reaches the grid: ``"composed"`` (above:
     every clamp in order) or ``"increments"``: the second core sums its part's log-odds
     increments per cell, unclamped, into a private grid, and the merge adds each sum to the
-    grid and clamps once (the issue's "private grids merged over a dirty bounding box"). A
-    cell update there costs what one on the grid does, so the split is even and two cores
-    come nearer to twice one; the grid equals one core's up to float32 rounding while no
-    clamp binds in the second part, and differs where one does (a cell the second part
-    drives into a clamp and back out keeps its overshoot).
+    grid and clamps once (the issue's "private grids merged over a dirty bounding box").
+    The split is not planned: this thread takes beams from the front of the batch, the
+    second core from the back, until they meet (:func:`_apply_two_cores_balanced`), so
+    neither waits for the other; the beams before the meeting point are applied as on one
+    core. A cell update there costs what one on the grid does, so two cores come nearer to
+    twice one; the grid equals one core's up to float32 rounding while no clamp binds in
+    the second part, and differs where one does (a cell the second part drives into a clamp
+    and back out keeps its overshoot).
     """
     r_code, u_code = _codes(rasterizer, rule)
     if threads not in THREADS:
@@ -272,10 +275,9 @@ COMPOSE_COST = 1.34
 """Cost of a cell update on composed maps (three float32 per cell) against a plain one;
 the second core gets correspondingly fewer beams."""
 INCREMENT_COST = 1.02
-"""The same for summed increments (``merge="increments"``): a cell update costs what one on
-the grid does and each core merges half the box, but the second core starts its beams
-about 0.03 ms later (the hand-over). On the room benchmark 1.02-1.04 gave 1.77-1.79x
-(medians of five or six processes), 1.0 and 1.08 about 2 % less."""
+"""The same for summed increments (``merge="increments"``), in :func:`plan_threads`'
+estimate only: :func:`apply_beams` finds that split while the batch runs (a cell update
+costs what one on the grid does; the second core starts about 0.03 ms later)."""
 
 
 @dataclass(frozen=True)
@@ -320,7 +322,8 @@ def plan_threads(
 ) -> ThreadPlan:
     """The split of a batch between two cores, balancing the estimated work (the second
     core's cells cost :data:`COMPOSE_COST`, or :data:`INCREMENT_COST` with ``merge=
-    "increments"``), and for ``"auto"`` whether two cores pay:
+    "increments"``, whose batches :func:`apply_beams` splits as they run and uses only the
+    decision), and for ``"auto"`` whether two cores pay:
     ``bayes`` (``thesis`` reads each cell's prior, so its beams cannot be split), enough
     work (:data:`AUTO_MIN_CELLS`, and four times the merge's box) and a second CPU this
     process may use."""
