@@ -28,8 +28,8 @@ Numerics: positions are divided by the resolution (continuous cell coordinates);
 at most ``1e-10`` cells is a touch (a ray through a grid vertex), not a crossing; a cell is
 free when the beam leaves it at most ``1e-9`` cells past the window start. Free cells are
 updated in float32, the grid's precision (an ulp from a float64 sum at most), window cells
-in float64. Beams are applied one after the other: a batch gives exactly the grid its beams
-give one at a time. The kernels release the GIL.
+in float64. Beams are applied one after the other: on one core a batch gives exactly the grid its
+beams give one at a time. The kernels release the GIL.
 """
 
 from __future__ import annotations
@@ -202,12 +202,15 @@ def apply_beams(
     increments per cell, unclamped, into a private grid, and the merge adds each sum to the
     grid and clamps once (the issue's "private grids merged over a dirty bounding box").
     The split is not planned: this thread takes beams from the front of the batch, the
-    second core from the back, until they meet (:func:`_apply_two_cores_balanced`), so
-    neither waits for the other; the beams before the meeting point are applied as on one
-    core. A cell update there costs what one on the grid does, so two cores come nearer to
-    twice one; the grid equals one core's up to float32 rounding while no clamp binds in
-    the second part, and differs where one does (a cell the second part drives into a clamp
-    and back out keeps its overshoot).
+    second core from the back, until they meet (:func:`_apply_two_cores_balanced`), so a
+    core waits for the other at most for its last claim; the beams before the meeting point
+    are applied as on one core. A cell update there costs what one on the grid does, so two
+    cores come nearer to twice one; the grid equals one core's up to float32 rounding while
+    no clamp binds in the second part, and differs where one does (a cell the second part
+    drives into a clamp and back out keeps its overshoot). Where the cores meet depends on
+    their timing, so with ``"increments"`` the same batch on the same grid can give
+    another grid from one call to the next (in those roundings and overshoots); one core
+    and ``"composed"`` give the same grid every time.
     """
     r_code, u_code = _codes(rasterizer, rule)
     if threads not in THREADS:
@@ -282,12 +285,13 @@ costs what one on the grid does; the second core starts about 0.03 ms later)."""
 
 @dataclass(frozen=True)
 class ThreadPlan:
-    """How :func:`apply_beams` runs a batch: ``threads`` (1 or 2); with two, this thread
-    applies beams ``0:split`` to the grid while the second core composes beams ``split:``
-    into private arrays (composed maps, :func:`framework.kernels._traverse.compose_add`, or
-    summed increments), merged over ``box`` (rows, then columns, half-open: where those
-    beams may write) afterwards; ``None``: the second core finds the box as it starts.
-    ``cost`` is the estimated work of each part (cell-update equivalents)."""
+    """How :func:`apply_beams` runs a batch: ``threads`` (1 or 2); with two and composed
+    maps, this thread applies beams ``0:split`` to the grid while the second core composes
+    beams ``split:`` into per-cell maps (:func:`framework.kernels._traverse.compose_add`),
+    merged over ``box`` (rows, then columns, half-open: where those beams may write)
+    afterwards; ``None``: the second core finds the box after its beams. Summed increments
+    use only ``threads`` (their split is found as the batch runs). ``cost`` is the
+    estimated work of each part (cell-update equivalents)."""
 
     threads: int
     split: int
@@ -304,10 +308,14 @@ def _box(beams: BeamBatch, g: GridGeometry, b0: int) -> tuple[int, int, int, int
     origins widened by their longest reach, and a cell of rounding."""
     x_min, x_max, y_min, y_max, reach = _k.reach_extent(
         beams.origins_m, beams.window_start_m, beams.n_bins, beams.bin_width_m, b0)  # fmt: skip
-    lo_x = (x_min - reach - g.origin_x_m) / g.resolution_m
-    hi_x = (x_max + reach - g.origin_x_m) / g.resolution_m
-    lo_y = (y_min - reach - g.origin_y_m) / g.resolution_m
-    hi_y = (y_max + reach - g.origin_y_m) / g.resolution_m
+
+    def cells(v: float, size: int) -> float:  # a finite window's reach may still overflow
+        return min(max(v, -2.0), size + 2.0)
+
+    lo_x = cells((x_min - reach - g.origin_x_m) / g.resolution_m, g.width)
+    hi_x = cells((x_max + reach - g.origin_x_m) / g.resolution_m, g.width)
+    lo_y = cells((y_min - reach - g.origin_y_m) / g.resolution_m, g.height)
+    hi_y = cells((y_max + reach - g.origin_y_m) / g.resolution_m, g.height)
     c0, c1 = max(0, int(math.floor(lo_x)) - 1), min(g.width, int(math.floor(hi_x)) + 2)
     r0, r1 = max(0, int(math.floor(lo_y)) - 1), min(g.height, int(math.floor(hi_y)) + 2)
     return r0, max(r0, r1), c0, max(c0, c1)
@@ -531,14 +539,17 @@ costs a few microseconds, 256 beams about 60."""
 class _Claims:
     """The unclaimed beams ``lo:hi`` of a balanced two-core batch: this thread claims from
     the front, the second core from the back, a quarter of what is left at a time (at least
-    :data:`CLAIM_MIN_BEAMS`), until the two meet at ``lo == hi``: the split. ``started``
-    once the second core has checked in; ``closed`` when this thread found every beam
-    claimed before it did (it then claims nothing and touches nothing)."""
+    :data:`CLAIM_MIN_BEAMS`), until the two meet at ``lo == hi``: the split. The first claim
+    is this thread's (the second core waits for it), so a batch of up to
+    :data:`CLAIM_MIN_BEAMS` beams is one core's. ``started`` once the second core has
+    checked in; ``closed`` when this thread found every beam claimed before it did, or gave
+    up (the second core then claims nothing and touches nothing)."""
 
     def __init__(self, n: int, min_beams: int = CLAIM_MIN_BEAMS) -> None:
-        self.lo, self.hi, self.min_beams = 0, n, min_beams
+        self.lo, self.hi, self.min_beams = 0, n, max(1, min_beams)
         self.started = self.closed = False
         self._lock = threading.Lock()
+        self._first = threading.Event()  # this thread has made its first claim (or gave up)
         self._box_lock = threading.Lock()
         self._box: tuple[int, int, int, int] | None = None
 
@@ -547,6 +558,7 @@ class _Claims:
 
     def front(self) -> tuple[int, int] | None:
         with self._lock:
+            self._first.set()
             if self.lo >= self.hi:
                 return None
             b0 = self.lo
@@ -554,6 +566,7 @@ class _Claims:
             return b0, self.lo
 
     def back(self) -> tuple[int, int] | None:
+        self._first.wait()
         with self._lock:
             if self.lo >= self.hi:
                 return None
@@ -571,9 +584,12 @@ class _Claims:
             return self._box
 
     def abandon(self) -> None:
-        """Leave the unclaimed beams unclaimed: a part failed or was interrupted."""
+        """Leave the unclaimed beams unclaimed (a part failed or was interrupted); a second
+        core that has not checked in yet will not start."""
         with self._lock:
             self.hi = min(self.hi, self.lo)
+            self.closed = not self.started
+            self._first.set()
 
     def check_in(self) -> bool:
         """The second core's start: False if this thread has already closed the batch."""
@@ -605,21 +621,22 @@ def _second_core_balanced(
     if not claims.check_in():
         return 0
     total = 0
+    box = None
     try:
         while (part := claims.back()) is not None:
             total += _compose_part(_beam_slice(args, *part), inc, touched, g)
+        if claims.hi < len(beams):
+            box = claims.split_box(beams, g)  # while the other core may still be working
     except BaseException:
-        claims.abandon()
         hand.release()
+        claims.abandon()
         raise
     assert hand.barrier is not None
-    if claims.hi < len(beams):
-        box = claims.split_box(beams, g)  # while the other core may still be working
     try:
         hand.barrier.wait()
     except threading.BrokenBarrierError:  # the first thread's part failed: merge nothing
         return total
-    if claims.hi < len(beams):
+    if box is not None:
         _merge_increments(args[0], args[1], inc, touched, _halves(box)[1], clamps)
     return total
 
@@ -631,11 +648,12 @@ def _apply_two_cores_balanced(
     this thread applies beams from the front to the grid, in order, the second core sums
     the increments of beams from the back into its private grid, until they meet; then the
     sums are added over the box of the beams from the split on and clamped once, each core
-    merging half its rows (the semantics of :func:`apply_beams`'s ``"increments"``). A
-    split fixed in advance from estimated costs left one core waiting for the other
-    whenever the estimate, the second core's wake-up or the machine was off: on the room
-    benchmark the second part took 2.3 to 3.6 ms against 2.2 to 2.7 ms for the first.
-    ``claims`` (tests) fixes how the beams are claimed."""
+    merging half its rows (the semantics of :func:`apply_beams`'s ``"increments"``; the
+    split, and so the rounding and the clamps, depend on timing). A split fixed in advance
+    from estimated costs left one core waiting for the other whenever the estimate, the
+    second core's wake-up or the machine was off: on the room benchmark the second part
+    took 2.3 to 3.6 ms against 2.2 to 2.7 ms for the first. ``claims`` (tests) fixes how the
+    beams are claimed."""
     lo, obs = args[0], args[1]
     n = len(beams)
     inc, touched = _increment_grids(lo.shape)
@@ -644,10 +662,12 @@ def _apply_two_cores_balanced(
     claims = _Claims(n) if claims is None else claims
     hand = _Handover(None, threading.Barrier(2))
     clamps = (args[_LMIN_ARG], args[_LMIN_ARG + 1])  # float32 values, as Python floats
-    far = _pool().submit(_second_core_balanced, far_args, inc, touched, g, beams, claims, hand,
-                         clamps)  # fmt: skip
+    far: Future | None = None
     total = 0
     try:
+        # inside the try: an interrupt right after the task is queued still releases it
+        far = _pool().submit(_second_core_balanced, far_args, inc, touched, g, beams, claims,
+                             hand, clamps)  # fmt: skip
         fs, ks = _scratch(beams.masses.shape[1], beams.bin_width_m / g.resolution_m, g.width,
                           g.height)  # fmt: skip
         while (part := claims.front()) is not None:
@@ -663,10 +683,12 @@ def _apply_two_cores_balanced(
     except BaseException:
         # failed or interrupted (at the barrier too): the second core stops claiming and
         # merges nothing; its error, if it had one, is raised here
-        claims.abandon()
         hand.release()
-        _join(far)
+        claims.abandon()
+        if far is not None:
+            _join(far)
         raise
+    assert far is not None
     total += _join(far)
     _PRIVATE.inc_dirty = False
     return total

@@ -98,7 +98,8 @@ class FusionConfig(BaseModel):
         "summed increments added and clamped once (faster, nearer twice one core; equal to "
         "one core while no clamp binds, but where the second part drives a cell into a clamp "
         "and back the overshoot stays: a cell at the free clamp that a view then hits often "
-        "can end occupied on one core and still free here, or the other way round).",
+        "can end occupied on one core and still free here, or the other way round; where the "
+        "two cores split a view depends on their timing, so runs do not repeat to the bit).",
     )
     occupied_max_range_m: dict[str, Annotated[float, Field(gt=0)]] = Field(
         default_factory=dict,

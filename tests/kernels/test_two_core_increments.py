@@ -93,6 +93,7 @@ class FixedSplit(bu._Claims):
 
     def front(self):
         with self._lock:
+            self._first.set()
             if self.lo >= self.split:
                 return None
             self.lo = self.split
@@ -106,22 +107,44 @@ class FixedSplit(bu._Claims):
             return self.split, self.n
 
 
-class SecondCoreFirst(bu._Claims):
-    """The balanced claims (``min_beams`` at a time), with this thread's first claim held
-    until the second core has checked in, so that both cores take part."""
+class Alternating(bu._Claims):
+    """The balanced claims (a quarter of what is left, at least ``min_beams``), taken in
+    turn: this thread, the second core, this thread, ... until they meet, so that both
+    cores take part and the split is the same on every run."""
 
-    def __init__(self, n: int, min_beams: int) -> None:
+    def __init__(self, n: int, min_beams: int = bu.CLAIM_MIN_BEAMS) -> None:
         super().__init__(n, min_beams)
-        self.arrived = threading.Event()
+        self._turn = threading.Condition(self._lock)
+        self._front_next = True
 
-    def check_in(self) -> bool:
-        ok = super().check_in()
-        self.arrived.set()
-        return ok
+    def _take(self, front: bool):
+        with self._turn:
+            if front:
+                self._first.set()
+            self._turn.wait_for(lambda: self._front_next == front or self.lo >= self.hi)
+            if self.lo >= self.hi:
+                return None
+            size = self._size()
+            if front:
+                self.lo += size
+                part = (self.lo - size, self.lo)
+            else:
+                self.hi -= size
+                part = (self.hi, self.hi + size)
+            self._front_next = not front
+            self._turn.notify_all()
+            return part
 
     def front(self):
-        assert self.arrived.wait(30)
-        return super().front()
+        return self._take(True)
+
+    def back(self):
+        return self._take(False)
+
+    def abandon(self) -> None:
+        super().abandon()
+        with self._turn:
+            self._turn.notify_all()
 
 
 def balanced(grid, batch, claims, rasterizer="center_point"):
@@ -145,20 +168,50 @@ def test_every_split_gives_the_one_core_grid_and_resets_the_private_grid(rasteri
 
 
 @pytest.mark.parametrize("min_beams", [1, 3, 8])
-def test_balanced_claims_from_both_ends_give_the_one_core_grid(min_beams):
-    # both cores claim a few beams at a time until they meet: wherever that is, no update
-    # is lost or doubled (the second core's claims come from the back, out of batch order)
+def test_claims_from_both_ends_give_the_one_core_grid(min_beams):
+    # both cores claim beams in turn until they meet (the second core's claims come from
+    # the back, out of batch order): no update is lost or doubled
     geometry = GridGeometry(0.1, 60, 45)
     batch = unclamped_batch(12, 200, geometry, False)
     grid = moderate_grid(geometry, 4)
     one = grid.copy()
     n_one = apply_beams(one, batch, threads=1)
-    for _ in range(3):
-        claims = SecondCoreFirst(len(batch), min_beams)
+    claims = Alternating(len(batch), min_beams)
+    two = grid.copy()
+    n_two = balanced(two, batch, claims)
+    assert claims.started and 0 < claims.hi < len(batch)  # both cores took beams
+    assert_same_updates(one, two, n_one, n_two)
+
+
+def test_claims_racing_from_both_ends_give_the_one_core_grid():
+    # the real claims, a few beams at a time: wherever the cores meet, nothing is lost
+    geometry = GridGeometry(0.1, 60, 45)
+    batch = unclamped_batch(13, 300, geometry, False)
+    grid = moderate_grid(geometry, 6)
+    one = grid.copy()
+    n_one = apply_beams(one, batch, threads=1)
+    for _ in range(5):
         two = grid.copy()
-        n_two = balanced(two, batch, claims)
-        assert claims.started and 0 < claims.hi < len(batch)  # both cores took beams
+        n_two = balanced(two, batch, bu._Claims(len(batch), 2))
         assert_same_updates(one, two, n_one, n_two)
+
+
+def test_a_small_batch_is_the_first_cores_and_repeats_to_the_bit():
+    # the first claim is this thread's: a batch of up to CLAIM_MIN_BEAMS beams never
+    # reaches the second core, so clamps bind as on one core and every call is the same
+    geometry = GridGeometry(0.1, 60, 45)
+    batch = scans(geometry, 1, seed=4)  # 360 beams: the first CLAIM_MIN_BEAMS of them
+    fields = ("origins_m", "angles_rad", "window_start_m", "masses", "n_bins")
+    cut = {f: getattr(batch, f)[: bu.CLAIM_MIN_BEAMS] for f in fields}
+    small = dataclasses.replace(batch, **cut)
+    grid = start_grid(geometry, 2, 0.005)
+    one = grid.copy()
+    apply_beams(one, small, threads=1)
+    for _ in range(5):
+        two = grid.copy()
+        apply_beams(two, small, threads=2, merge="increments")
+        np.testing.assert_array_equal(two.log_odds, one.log_odds)
+        np.testing.assert_array_equal(two.observed, one.observed)
 
 
 def test_a_batch_the_first_core_finishes_alone_is_exactly_one_cores(monkeypatch):
@@ -282,6 +335,8 @@ def _run_python(code: str) -> str:
 _SETUP = (
     "import os, signal, threading, time\n"
     "import framework.beam_update as bu\n"
+    "from tests.kernels.test_two_core_increments import Alternating\n"
+    "bu._Claims = Alternating  # the second core takes part in every two-core batch\n"
     "from framework.grid import GridGeometry, OccupancyGrid\n"
     "from tests.kernels.test_two_core import scans\n"
     "g = GridGeometry(0.1, 60, 45)\n"
