@@ -288,3 +288,17 @@ def test_warm_up_prepares_the_second_cores_kernels():
         "assert composed() and k.merge_composed.signatures\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+@pytest.mark.parametrize("merge", ["composed", "increments"])
+def test_a_finite_but_huge_window_start_runs_on_two_cores(merge):
+    # a window start of 1e308 m is finite (BeamBatch accepts it) and such a beam updates
+    # every free cell it crosses; the merge box of its reach must not overflow
+    geometry = GridGeometry(0.1, 60, 45)
+    batch = scans(geometry, 3, seed=2)
+    starts = batch.window_start_m.copy()
+    starts[-1] = 1e308
+    batch = dataclasses.replace(batch, window_start_m=starts)
+    one, two, n1, n2 = run_both(batch, OccupancyGrid(geometry), "center_point", merge=merge)
+    assert n1 == n2
+    np.testing.assert_array_equal(one.observed, two.observed)
