@@ -24,7 +24,9 @@ workload). The one-core and two-core runs alternate repetition by repetition, so
 both see the same machine load; the row's ``ratio`` is the median one-core time over the
 median two-core time, with both medians, the CPU time of the process per run (both threads)
 and the load. On a machine whose other processes keep both cores busy the second thread gets
-no core of its own, and the ratio says so.
+no core of its own, and the ratio says so. A peer row gives the machine's own ceiling: two
+copies of the batch run at once on two threads, each on its own grid (nothing shared, nothing
+merged), their throughput over one copy's on one core in the same repetitions.
 """
 
 from __future__ import annotations
@@ -140,9 +142,53 @@ TWO_CORE_VARIANTS = [
 ]
 
 
+def _time_independent_pair(batch: BeamBatch) -> tuple[float, float]:
+    """``(median wall s of one batch on one core, median wall s of two copies of it run at
+    once on two threads, each on its own grid)``, repetitions of the two interleaved: the
+    machine's own two-core ceiling for this kernel, with nothing shared and nothing merged."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="bench-pair")
+    apply_beams(OccupancyGrid(GEOMETRY), batch)  # compiled
+    pool.submit(apply_beams, OccupancyGrid(GEOMETRY), batch).result()  # the thread started
+    one, pair, kept = [], [], []
+    for _ in range(REPETITIONS):
+        grids = [OccupancyGrid(GEOMETRY) for _ in range(3)]
+        kept.append(grids)
+        t0 = time.perf_counter()
+        apply_beams(grids[0], batch)
+        one.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        far = pool.submit(apply_beams, grids[1], batch)
+        apply_beams(grids[2], batch)
+        far.result()
+        pair.append(time.perf_counter() - t0)
+    pool.shutdown()
+    return float(np.median(one)), float(np.median(pair))
+
+
 def two_core_rows(workloads: dict[str, list[BeamBatch]], n_beams: int) -> list[dict]:
-    """Two cores against one core, same run (issue 7: at least 1.8 on the room map)."""
+    """Two cores against one core, same run (issue 7: at least 1.8 on the room map), and
+    the machine's ceiling: two independent one-core runs at once."""
     rows = []
+    for name, batches in workloads.items():
+        if len(batches) != 1:
+            continue
+        load = os.getloadavg()[0]
+        one, pair = _time_independent_pair(batches[0])
+        rows.append(
+            {
+                "workload": name,
+                "variant": "peer: two independent one-core batches at once (the ceiling)",
+                "beams_per_s": 2 * n_beams / pair,
+                "one_core_beams_per_s": n_beams / one,
+                "ratio": 2 * one / pair,  # throughput of two cores over one
+                "seconds_median_one_core": one,
+                "seconds_median_pair": pair,
+                "repetitions": REPETITIONS,
+                "load_avg_1min": [load, os.getloadavg()[0]],
+            }
+        )
     for name, batches in workloads.items():
         variants = TWO_CORE_VARIANTS if len(batches) == 1 else TWO_CORE_VARIANTS[:1]
         for rule, rasterizer, merge in variants:
