@@ -24,9 +24,9 @@ workload). The one-core and two-core runs alternate repetition by repetition, so
 both see the same machine load; the row's ``ratio`` is the median one-core time over the
 median two-core time, with both medians, the CPU time of the process per run (both threads)
 and the load. On a machine whose other processes keep both cores busy the second thread gets
-no core of its own, and the ratio says so. A peer row gives the machine's own ceiling: two
-copies of the batch run at once on two threads, each on its own grid (nothing shared, nothing
-merged), their throughput over one copy's on one core in the same repetitions.
+no core of its own, and the ratio says so. Each row also carries the machine's own ceiling,
+timed in the same repetitions: two copies of the one-core run at once on two threads, each
+on its own grid (nothing shared, nothing merged), their throughput over one copy's.
 """
 
 from __future__ import annotations
@@ -105,17 +105,33 @@ def _time(batches: list[BeamBatch], rasterizer: str, rule: str) -> tuple[float, 
 
 def _time_two_cores(
     batches: list[BeamBatch], rasterizer: str, rule: str, merge: str = "composed"
-) -> tuple[float, float, float, float, int, float]:
+) -> tuple[float, float, float, float, int, float, float]:
     """``(median wall s one core, median wall s two cores, median process CPU s of each,
-    cell updates, largest |log-odds difference|)``, repetitions of the two interleaved;
-    counts and ``observed`` are checked equal, and (``composed``) the log-odds too."""
+    cell updates, largest |log-odds difference|, the machine's ceiling)``, repetitions of
+    the runs interleaved; counts and ``observed`` are checked equal, and (``composed``) the
+    log-odds too. The ceiling, timed in the same repetitions: two copies of the one-core
+    run at once on two threads, each on its own grid (nothing shared, nothing merged), as
+    a throughput ratio to one copy alone. This machine's two cores have periods of seconds
+    in which that ratio falls from about 1.85 to 1.2-1.4, so a two-core ratio only means
+    something beside the ceiling measured with it."""
+    from concurrent.futures import ThreadPoolExecutor
+
     grids = {t: OccupancyGrid(GEOMETRY) for t in (1, 2)}
     kw = {"rasterizer": rasterizer, "rule": rule, "merge": merge}
     for t, grid in grids.items():  # compile or load cache, start the second thread
         for batch in batches:
             apply_beams(grid, batch, threads=t, **kw)
+    one_kw = {"rasterizer": rasterizer, "rule": rule}
+    pair_pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="bench-pair")
+
+    def one_core(grid: OccupancyGrid) -> None:
+        for b in batches:
+            apply_beams(grid, b, **one_kw)
+
+    pair_pool.submit(one_core, OccupancyGrid(GEOMETRY)).result()  # its thread started
     wall: dict[int, list[float]] = {1: [], 2: []}
     cpu: dict[int, list[float]] = {1: [], 2: []}
+    pair: list[float] = []
     updates = {1: 0, 2: 0}
     kept = []  # every repetition's grids stay allocated: the next ones get other pages
     for _ in range(REPETITIONS):
@@ -126,13 +142,22 @@ def _time_two_cores(
             updates[t] = sum(apply_beams(grid, b, threads=t, **kw) for b in batches)
             wall[t].append(time.perf_counter() - t0)
             cpu[t].append(time.process_time() - c0)
+        copies = (OccupancyGrid(GEOMETRY), OccupancyGrid(GEOMETRY))
+        kept.append(copies)
+        t0 = time.perf_counter()
+        far = pair_pool.submit(one_core, copies[0])
+        one_core(copies[1])
+        far.result()
+        pair.append(time.perf_counter() - t0)
+    pair_pool.shutdown()
     diff = float(np.abs(grids[1].log_odds - grids[2].log_odds).max())
     same = np.array_equal(grids[1].observed, grids[2].observed)
     if updates[1] != updates[2] or not same or (merge == "composed" and diff > 1e-4):
         raise AssertionError(f"two cores differ from one core ({rule}/{rasterizer}, {merge})")
     med = {t: float(np.median(wall[t])) for t in wall}
     cpu1, cpu2 = float(np.median(cpu[1])), float(np.median(cpu[2]))
-    return med[1], med[2], cpu1, cpu2, updates[1], diff
+    ceiling = 2.0 * med[1] / float(np.median(pair))
+    return med[1], med[2], cpu1, cpu2, updates[1], diff, ceiling
 
 
 TWO_CORE_VARIANTS = [
@@ -142,58 +167,17 @@ TWO_CORE_VARIANTS = [
 ]
 
 
-def _time_independent_pair(batch: BeamBatch) -> tuple[float, float]:
-    """``(median wall s of one batch on one core, median wall s of two copies of it run at
-    once on two threads, each on its own grid)``, repetitions of the two interleaved: the
-    machine's own two-core ceiling for this kernel, with nothing shared and nothing merged."""
-    from concurrent.futures import ThreadPoolExecutor
-
-    pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="bench-pair")
-    apply_beams(OccupancyGrid(GEOMETRY), batch)  # compiled
-    pool.submit(apply_beams, OccupancyGrid(GEOMETRY), batch).result()  # the thread started
-    one, pair, kept = [], [], []
-    for _ in range(REPETITIONS):
-        grids = [OccupancyGrid(GEOMETRY) for _ in range(3)]
-        kept.append(grids)
-        t0 = time.perf_counter()
-        apply_beams(grids[0], batch)
-        one.append(time.perf_counter() - t0)
-        t0 = time.perf_counter()
-        far = pool.submit(apply_beams, grids[1], batch)
-        apply_beams(grids[2], batch)
-        far.result()
-        pair.append(time.perf_counter() - t0)
-    pool.shutdown()
-    return float(np.median(one)), float(np.median(pair))
-
-
 def two_core_rows(workloads: dict[str, list[BeamBatch]], n_beams: int) -> list[dict]:
-    """Two cores against one core, same run (issue 7: at least 1.8 on the room map), and
-    the machine's ceiling: two independent one-core runs at once."""
+    """Two cores against one core, same run (issue 7: at least 1.8 on the room map), each
+    with the machine's ceiling measured in the same repetitions."""
     rows = []
-    for name, batches in workloads.items():
-        if len(batches) != 1:
-            continue
-        load = os.getloadavg()[0]
-        one, pair = _time_independent_pair(batches[0])
-        rows.append(
-            {
-                "workload": name,
-                "variant": "peer: two independent one-core batches at once (the ceiling)",
-                "beams_per_s": 2 * n_beams / pair,
-                "one_core_beams_per_s": n_beams / one,
-                "ratio": 2 * one / pair,  # throughput of two cores over one
-                "seconds_median_one_core": one,
-                "seconds_median_pair": pair,
-                "repetitions": REPETITIONS,
-                "load_avg_1min": [load, os.getloadavg()[0]],
-            }
-        )
     for name, batches in workloads.items():
         variants = TWO_CORE_VARIANTS if len(batches) == 1 else TWO_CORE_VARIANTS[:1]
         for rule, rasterizer, merge in variants:
             load = os.getloadavg()[0]
-            one, two, cpu1, cpu2, updates, diff = _time_two_cores(batches, rasterizer, rule, merge)
+            one, two, cpu1, cpu2, updates, diff, ceiling = _time_two_cores(
+                batches, rasterizer, rule, merge
+            )
             label = "two cores" if merge == "composed" else "two cores, increments"
             rows.append(
                 {
@@ -205,6 +189,9 @@ def two_core_rows(workloads: dict[str, list[BeamBatch]], n_beams: int) -> list[d
                     "cell_updates_per_s": updates / two,
                     "one_core_cell_updates_per_s": updates / one,
                     "ratio": one / two,  # the two-core speed-up
+                    # two independent one-core runs at once, in the same repetitions
+                    "machine_ceiling_ratio": ceiling,
+                    "fraction_of_ceiling": (one / two) / ceiling,
                     "seconds_median_one_core": one,
                     "seconds_median_two_cores": two,
                     "process_cpu_seconds_one_core": cpu1,

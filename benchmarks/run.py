@@ -66,6 +66,8 @@ def _rates(row: dict) -> str:
     ]
     if isinstance(row.get("ratio"), int | float):
         parts.append(f"ratio {row['ratio']:.2f}")
+    if isinstance(row.get("machine_ceiling_ratio"), int | float):  # two-core rows
+        parts.append(f"ceiling {row['machine_ceiling_ratio']:.2f}")
     return "  ".join(parts) or "-"
 
 
