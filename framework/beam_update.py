@@ -203,7 +203,8 @@ def apply_beams(
     grid and clamps once (the issue's "private grids merged over a dirty bounding box").
     The split is not planned: this thread takes beams from the front of the batch, the
     second core from the back, until they meet (:func:`_apply_two_cores_balanced`), so a
-    core waits for the other at most for its last claim; the beams before the meeting point
+    core waits for the other at most for its last claim (and the second core for this one's
+    first); the beams before the meeting point
     are applied as on one core. A cell update there costs what one on the grid does, so two
     cores come nearer to twice one; the grid equals one core's up to float32 rounding while
     no clamp binds in the second part, and differs where one does (a cell the second part
@@ -303,11 +304,22 @@ CELLS_PER_CELL = 1.27
 """Cells a beam crosses per cell of its length: at most 1.5, on average 1.27."""
 
 
+BOX_EXACT_CELLS = 2.0**40
+"""Coordinates (and reaches) up to this many cells from 0: an ulp is at most 2**-12 cells,
+so the box's cell of slack holds the kernels' rounding."""
+
+
 def _box(beams: BeamBatch, g: GridGeometry, b0: int) -> tuple[int, int, int, int]:
     """Rows and columns (half-open, clipped to the grid) that beams ``b0:`` may write: their
     origins widened by their longest reach, and a cell of rounding."""
     x_min, x_max, y_min, y_max, reach = _k.reach_extent(
         beams.origins_m, beams.window_start_m, beams.n_bins, beams.bin_width_m, b0)  # fmt: skip
+    far = max(abs(x_min), abs(x_max), abs(y_min), abs(y_max), abs(g.origin_x_m),
+              abs(g.origin_y_m)) + reach  # fmt: skip
+    if far / g.resolution_m > BOX_EXACT_CELLS:
+        # an ulp of these coordinates nears a cell: the kernels' cells (computed in cell
+        # coordinates) may lie outside a box computed in metres; merge the whole grid
+        return 0, g.height, 0, g.width
 
     def cells(v: float, size: int) -> float:  # a finite window's reach may still overflow
         return min(max(v, -2.0), size + 2.0)
@@ -531,6 +543,8 @@ def _apply_two_cores(args: tuple, beams: BeamBatch, g: GridGeometry, plan: Threa
     return total + total_far
 
 
+FIRST_CLAIM_WAIT_S = 10.0
+"""How long the second core waits for the caller's first claim before it claims nothing."""
 CLAIM_MIN_BEAMS = 256
 """The smallest share of a batch a core claims at a time (:class:`_Claims`): a kernel call
 costs a few microseconds, 256 beams about 60."""
@@ -566,7 +580,10 @@ class _Claims:
             return b0, self.lo
 
     def back(self) -> tuple[int, int] | None:
-        self._first.wait()
+        # bounded: should the caller never claim nor abandon (a second interrupt in its error
+        # handling), the second core claims nothing; the caller then claims every beam
+        if not self._first.wait(FIRST_CLAIM_WAIT_S):
+            return None
         with self._lock:
             if self.lo >= self.hi:
                 return None
@@ -582,6 +599,10 @@ class _Claims:
             if self._box is None:
                 self._box = _box(beams, g, self.hi)
             return self._box
+
+    def first_claimed(self) -> None:
+        """The caller is past its first claim (or will make none): the second core may claim."""
+        self._first.set()
 
     def abandon(self) -> None:
         """Leave the unclaimed beams unclaimed (a part failed or was interrupted); a second
@@ -670,8 +691,11 @@ def _apply_two_cores_balanced(
                              hand, clamps)  # fmt: skip
         fs, ks = _scratch(beams.masses.shape[1], beams.bin_width_m / g.resolution_m, g.width,
                           g.height)  # fmt: skip
-        while (part := claims.front()) is not None:
-            total += int(_k.apply_beams_kernel(*_beam_slice(args, *part), fs, ks))
+        try:
+            while (part := claims.front()) is not None:
+                total += int(_k.apply_beams_kernel(*_beam_slice(args, *part), fs, ks))
+        finally:
+            claims.first_claimed()  # also if front() is overridden or this part failed
         if claims.close_unless_started():
             _PRIVATE.inc_dirty = False  # the second core will touch nothing
             return total
@@ -681,8 +705,9 @@ def _apply_two_cores_balanced(
             _merge_increments(lo, obs, inc, touched, _halves(claims.split_box(beams, g))[0],
                               clamps)  # fmt: skip
     except BaseException:
-        # failed or interrupted (at the barrier too): the second core stops claiming and
-        # merges nothing; its error, if it had one, is raised here
+        # failed or interrupted: the second core stops claiming and, unless both had passed
+        # the barrier, merges nothing (past it, its half of the box is merged and this
+        # half is not); its error, if it had one, is raised here
         hand.release()
         claims.abandon()
         if far is not None:

@@ -245,8 +245,10 @@ def test_a_fusion_config_refuses_two_cores_with_the_thesis_rule():
 
 
 def interrupt(monkeypatch, grid: OccupancyGrid, batch: BeamBatch, merge: str = "composed"):
-    """Run ``batch`` on two cores with this thread's part failing (as a KeyboardInterrupt
-    would), the second core's part done; the failure is undone afterwards."""
+    """Run ``batch`` on two cores with this thread's part failing at its start (as a
+    KeyboardInterrupt would; composed: the second core's part done meanwhile; increments:
+    the second core, waiting for this thread's first claim, claims nothing); the failure
+    is undone afterwards."""
     import threading
 
     scratch = bu._scratch
@@ -302,3 +304,28 @@ def test_a_finite_but_huge_window_start_runs_on_two_cores(merge):
     one, two, n1, n2 = run_both(batch, OccupancyGrid(geometry), "center_point", merge=merge)
     assert n1 == n2
     np.testing.assert_array_equal(one.observed, two.observed)
+
+
+@pytest.mark.parametrize("merge", ["composed", "increments"])
+def test_coordinates_near_float_precision_leave_no_private_cell_behind(merge):
+    # 600 beams from x = 3.9e15 m (an ulp there is half a metre, five cells): the merge box
+    # must cover every cell the second core wrote, or a stale sum reaches a later batch
+    from tests.kernels.test_two_core_increments import FixedSplit
+
+    geometry = GridGeometry(0.1, 60, 45)
+    x, k = 3929838092493515.0, 600
+    far = BeamBatch(np.tile([[x, 2.2]], (k, 1)), np.full(k, math.pi),
+                    np.full(k, x - 0.9026275350053211), np.ones((k, 1)), np.ones(k, np.int32),
+                    0.1)  # fmt: skip
+    assert bu._box(far, geometry, 0) == (0, geometry.height, 0, geometry.width)
+    two = OccupancyGrid(geometry)
+    if merge == "increments":
+        bu._apply_two_cores_balanced(_args(two, far), far, geometry, FixedSplit(k, 1))
+        inc, touched = bu._increment_grids(geometry.shape)
+        assert not inc.any() and not touched.any()
+    else:
+        bu._apply_two_cores(_args(two, far), far, geometry, bu.ThreadPlan(2, 1, (0, 0), None))
+    later = scans(geometry, 2, seed=5)  # on a grid whose clamps never bind
+    fresh = OccupancyGrid(geometry, clamp_min=1e-12, clamp_max=1 - 1e-12)
+    one, again, n1, n2 = run_both(later, fresh, "center_point", merge=merge)
+    assert_same_updates(one, again, n1, n2)

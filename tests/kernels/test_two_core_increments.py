@@ -121,7 +121,9 @@ class Alternating(bu._Claims):
         with self._turn:
             if front:
                 self._first.set()
-            self._turn.wait_for(lambda: self._front_next == front or self.lo >= self.hi)
+            assert self._turn.wait_for(
+                lambda: self._front_next == front or self.lo >= self.hi, timeout=30
+            ), "the other core never took its turn"
             if self.lo >= self.hi:
                 return None
             size = self._size()
@@ -305,6 +307,47 @@ def test_plan_splits_increments_by_their_cost_and_auto_runs_them():
     one, two, n1, n2 = run_both(large, OccupancyGrid(geometry), "center_point", threads="auto")
     assert n1 == n2
     np.testing.assert_array_equal(one.observed, two.observed)
+
+
+def test_a_caller_failing_after_the_second_core_summed_its_part_merges_nothing(monkeypatch):
+    # the cores take turns: this thread's first claim is applied, the second core sums its
+    # claim, then this thread fails on its second claim: the sums must not reach the grid,
+    # and the next batch (private grid rebuilt) is whole
+    geometry = GridGeometry(0.1, 60, 45)
+    batch = unclamped_batch(9, 1200, geometry, False)
+    grid = moderate_grid(geometry, 5)
+    monkeypatch.setattr(bu, "_Claims", Alternating)
+    calls = {"main": 0, "second": 0}
+    slice_, compose = bu._beam_slice, bu._compose_part
+
+    def failing_slice(args, b0, b1):
+        if threading.current_thread() is threading.main_thread():
+            calls["main"] += 1
+            if calls["main"] == 2:
+                raise KeyboardInterrupt
+        return slice_(args, b0, b1)
+
+    def counted(*a):
+        calls["second"] += 1
+        return compose(*a)
+
+    monkeypatch.setattr(bu, "_beam_slice", failing_slice)
+    monkeypatch.setattr(bu, "_compose_part", counted)
+    two = grid.copy()
+    with pytest.raises(KeyboardInterrupt):
+        apply_beams(two, batch, threads=2, merge="increments")
+    monkeypatch.setattr(bu, "_beam_slice", slice_)
+    monkeypatch.setattr(bu, "_compose_part", compose)
+    assert calls["second"] >= 1  # the second core had summed a part
+    first = max(bu.CLAIM_MIN_BEAMS, len(batch) // 4)  # this thread's first claim
+    fields = ("origins_m", "angles_rad", "window_start_m", "masses", "n_bins")
+    head = dataclasses.replace(batch, **{f: getattr(batch, f)[:first] for f in fields})
+    expect = grid.copy()
+    apply_beams(expect, head, threads=1)
+    np.testing.assert_array_equal(two.log_odds, expect.log_odds)  # no sums merged
+    np.testing.assert_array_equal(two.observed, expect.observed)
+    one, again, n1, n2 = run_both(batch, grid, "center_point")
+    assert_same_updates(one, again, n1, n2)
 
 
 def test_an_interrupted_batch_merges_nothing_and_the_next_one_is_whole(monkeypatch):
