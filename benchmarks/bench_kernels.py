@@ -191,6 +191,7 @@ def two_core_rows(workloads: dict[str, list[BeamBatch]], n_beams: int) -> list[d
                     "ratio": one / two,  # the two-core speed-up
                     # two independent one-core runs at once, in the same repetitions
                     "machine_ceiling_ratio": ceiling,
+                    # = the two-core run's throughput over the two independent runs'
                     "fraction_of_ceiling": (one / two) / ceiling,
                     "seconds_median_one_core": one,
                     "seconds_median_two_cores": two,
