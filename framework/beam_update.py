@@ -204,14 +204,14 @@ def apply_beams(
     The split is not planned: this thread takes beams from the front of the batch, the
     second core from the back, until they meet (:func:`_apply_two_cores_balanced`), so a
     core waits for the other at most for its last claim (and the second core for this one's
-    first); the beams before the meeting point
-    are applied as on one core. A cell update there costs what one on the grid does, so two
-    cores come nearer to twice one; the grid equals one core's up to float32 rounding while
-    no clamp binds in the second part, and differs where one does (a cell the second part
-    drives into a clamp and back out keeps its overshoot). Where the cores meet depends on
-    their timing, so with ``"increments"`` the same batch on the same grid can give
-    another grid from one call to the next (in those roundings and overshoots); one core
-    and ``"composed"`` give the same grid every time.
+    first); the beams before the meeting point are applied as on one core. A cell update
+    there costs what one on the grid does, so two cores come nearer to twice one; the grid
+    equals one core's up to float32 rounding while no clamp binds in the second part, and
+    differs where one does (a cell the second part drives into a clamp and back out keeps
+    its overshoot). Where the cores meet depends on their timing, so with ``"increments"``
+    the same batch on the same grid can give another grid from one call to the next (in
+    those roundings and overshoots); one core and ``"composed"`` give the same grid every
+    time.
     """
     r_code, u_code = _codes(rasterizer, rule)
     if threads not in THREADS:
