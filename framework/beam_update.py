@@ -232,9 +232,28 @@ def apply_beams(
     if beams.angles_rad.shape[0] == 0:
         return 0
     g = grid.geometry
+    args = _kernel_args(grid, beams, r_code, u_code, fp_free)
+    if threads == 2 and merge == "increments" and len(beams) >= 2:
+        return _apply_two_cores_balanced(args, beams, g)  # the split is found as it runs
+    if threads != 1 and rule == "bayes" and (threads == 2 or _may_pay(beams, g)):
+        plan = plan_threads(g, beams, rule, threads, merge)
+        if plan.threads == 2:
+            if merge == "increments":
+                return _apply_two_cores_balanced(args, beams, g)
+            return _apply_two_cores(args, beams, g, plan)
+    fs, ks = _scratch(beams.masses.shape[1], beams.bin_width_m / g.resolution_m, g.width, g.height)
+    return int(_k.apply_beams_kernel(*args, fs, ks))
+
+
+def _kernel_args(
+    grid: OccupancyGrid, beams: BeamBatch, r_code: int, u_code: int, free_probability: float
+) -> tuple:
+    """The batch kernel's arguments but its scratch: the grid, the beams, the geometry, the
+    free log-odds (``free_probability`` clipped to the clamps), the clamps, the codes."""
+    g = grid.geometry
     pmin, pmax = float(grid.clamp_min), float(grid.clamp_max)
-    p_free = min(max(fp_free, pmin), pmax)
-    args = (
+    p_free = min(max(free_probability, pmin), pmax)
+    return (
         grid.log_odds,
         grid.observed,
         beams.origins_m,
@@ -254,16 +273,11 @@ def apply_beams(
         r_code,
         u_code,
     )
-    if threads == 2 and merge == "increments" and len(beams) >= 2:
-        return _apply_two_cores_balanced(args, beams, g)  # the split is found as it runs
-    if threads != 1 and rule == "bayes" and (threads == 2 or _may_pay(beams, g)):
-        plan = plan_threads(g, beams, rule, threads, merge)
-        if plan.threads == 2:
-            if merge == "increments":
-                return _apply_two_cores_balanced(args, beams, g)
-            return _apply_two_cores(args, beams, g, plan)
-    fs, ks = _scratch(beams.masses.shape[1], beams.bin_width_m / g.resolution_m, g.width, g.height)
-    return int(_k.apply_beams_kernel(*args, fs, ks))
+
+
+def _increment_args(args: tuple) -> tuple:
+    """The kernel arguments for summing a part's increments: the clamps at infinity."""
+    return args[:_LMIN_ARG] + (-math.inf, math.inf) + args[_LMIN_ARG + 2 :]
 
 
 THREADS = (1, 2, "auto")
@@ -415,16 +429,21 @@ def _composed_maps(shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
     return _PRIVATE.cm, _PRIVATE.cobs
 
 
-def _increment_grids(shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
-    """The second core's private grid of summed increments (float32 zeros) and its
-    ``observed`` (the cells it updated), per calling thread and grid shape, as
-    :func:`_composed_maps` (the merge resets them)."""
+def _increment_grids(shape: tuple[int, int]) -> np.ndarray:
+    """The second core's private grid of summed increments, float32 ``-0.0`` (a cell no beam
+    updated; the kernel's ``MODE_SUM`` writes no ``observed`` marks, half the stores of a
+    free-cell column), per calling thread and grid shape, as :func:`_composed_maps` (the
+    merge resets it)."""
     if getattr(_PRIVATE, "inc_shape", None) != shape or getattr(_PRIVATE, "inc_dirty", False):
-        _PRIVATE.inc = np.zeros(shape, np.float32)
-        _PRIVATE.inc_obs = np.zeros(shape, np.bool_)
+        _PRIVATE.inc = np.full(shape, -0.0, np.float32)
         _PRIVATE.inc_shape = shape
         _PRIVATE.inc_dirty = False
-    return _PRIVATE.inc, _PRIVATE.inc_obs
+    return _PRIVATE.inc
+
+
+_NO_OBSERVED = np.zeros(0, np.bool_)
+"""The ``observed`` of a kernel call into summed increments (``sum_beams_kernel``, which
+:func:`_compose_part` calls for it): never written."""
 
 
 def _beam_slice(args: tuple, b0: int, b1: int) -> tuple:
@@ -436,9 +455,10 @@ _BEAM_ARGS = frozenset(range(2, 7))  # origins, angles, window starts, masses, n
 
 def _compose_part(args: tuple, cm: np.ndarray, cobs: np.ndarray, g: GridGeometry) -> int:
     """The second core's part into private arrays: composed maps, or (``args`` with the
-    clamps at infinity) summed increments."""
+    clamps at infinity and ``cobs`` :data:`_NO_OBSERVED`) summed increments."""
     fs, ks = _scratch(args[5].shape[1], args[10] / g.resolution_m, g.width, g.height)
-    return int(_k.apply_beams_kernel(cm, cobs, *args[2:], fs, ks))
+    kernel = _k.sum_beams_kernel if cobs is _NO_OBSERVED else _k.apply_beams_kernel
+    return int(kernel(cm, cobs, *args[2:], fs, ks))
 
 
 _LMIN_ARG = 14  # the kernel's log-odds clamps (lmin, lmax) are arguments 14 and 15
@@ -464,15 +484,14 @@ def _merge_increments(
     lo: np.ndarray,
     obs: np.ndarray,
     inc: np.ndarray,
-    touched: np.ndarray,
     rows: tuple,
     clamps: tuple,
 ) -> None:
     """:func:`framework.kernels._beam_update.merge_increments` of the box ``rows`` (rows,
-    then columns) on the 2-D grid and private arrays, as the flat views it takes; the
+    then columns) on the 2-D grid and private sums, as the flat views it takes; the
     ``clamps`` (log-odds) as float32."""
-    flat = (lo.reshape(-1), obs.reshape(-1).view(np.uint8), inc.reshape(-1),
-            touched.reshape(-1).view(np.uint8))  # fmt: skip
+    flat_inc = inc.reshape(-1)
+    flat = (lo.reshape(-1), obs.reshape(-1).view(np.uint8), flat_inc, flat_inc.view(np.uint32))
     _k.merge_increments(*flat, lo.shape[1], *rows, np.float32(clamps[0]), np.float32(clamps[1]))
 
 
@@ -629,7 +648,6 @@ class _Claims:
 def _second_core_balanced(
     args: tuple,
     inc: np.ndarray,
-    touched: np.ndarray,
     g: GridGeometry,
     beams: BeamBatch,
     claims: _Claims,
@@ -645,7 +663,7 @@ def _second_core_balanced(
     box = None
     try:
         while (part := claims.back()) is not None:
-            total += _compose_part(_beam_slice(args, *part), inc, touched, g)
+            total += _compose_part(_beam_slice(args, *part), inc, _NO_OBSERVED, g)
         if claims.hi < len(beams):
             box = claims.split_box(beams, g)  # while the other core may still be working
     except BaseException:
@@ -658,7 +676,7 @@ def _second_core_balanced(
     except threading.BrokenBarrierError:  # the first thread's part failed: merge nothing
         return total
     if box is not None:
-        _merge_increments(args[0], args[1], inc, touched, _halves(box)[1], clamps)
+        _merge_increments(args[0], args[1], inc, _halves(box)[1], clamps)
     return total
 
 
@@ -677,9 +695,9 @@ def _apply_two_cores_balanced(
     beams are claimed."""
     lo, obs = args[0], args[1]
     n = len(beams)
-    inc, touched = _increment_grids(lo.shape)
+    inc = _increment_grids(lo.shape)
     _PRIVATE.inc_dirty = True  # until merged: arrays left by an interrupted call are rebuilt
-    far_args = args[:_LMIN_ARG] + (-math.inf, math.inf) + args[_LMIN_ARG + 2 :]
+    far_args = _increment_args(args)
     claims = _Claims(n) if claims is None else claims
     hand = _Handover(None, threading.Barrier(2))
     clamps = (args[_LMIN_ARG], args[_LMIN_ARG + 1])  # float32 values, as Python floats
@@ -687,7 +705,7 @@ def _apply_two_cores_balanced(
     total = 0
     try:
         # inside the try: an interrupt right after the task is queued still releases it
-        far = _pool().submit(_second_core_balanced, far_args, inc, touched, g, beams, claims,
+        far = _pool().submit(_second_core_balanced, far_args, inc, g, beams, claims,
                              hand, clamps)  # fmt: skip
         fs, ks = _scratch(beams.masses.shape[1], beams.bin_width_m / g.resolution_m, g.width,
                           g.height)  # fmt: skip
@@ -702,7 +720,7 @@ def _apply_two_cores_balanced(
         assert hand.barrier is not None
         hand.barrier.wait()  # broken if the second core's part failed
         if claims.hi < n:  # the box is usually found by the second core, before the barrier
-            _merge_increments(lo, obs, inc, touched, _halves(claims.split_box(beams, g))[0],
+            _merge_increments(lo, obs, inc, _halves(claims.split_box(beams, g))[0],
                               clamps)  # fmt: skip
     except BaseException:
         # failed or interrupted: the second core stops claiming and, unless both had passed
@@ -847,8 +865,11 @@ def warm_up(
             np.repeat(beam.n_bins, 2), 0.1,
         )  # fmt: skip
         apply_beams(grid, two, rasterizer=rasterizer, rule=rule, threads=2, merge=merge)
-        if merge == "increments":  # a batch this small stays on one core: merge by hand
-            inc, touched = np.zeros(grid.log_odds.shape, np.float32), np.zeros_like(grid.observed)
-            _merge_increments(grid.log_odds, grid.observed, inc, touched,
+        if merge == "increments":  # a batch this small stays on one core: sum, merge by hand
+            inc = np.full(grid.log_odds.shape, -0.0, np.float32)
+            r_code, u_code = _codes(rasterizer, rule)
+            args = _increment_args(_kernel_args(grid, two, r_code, u_code, 0.3))
+            _compose_part(args, inc, _NO_OBSERVED, grid.geometry)
+            _merge_increments(grid.log_odds, grid.observed, inc,
                               _box(two, grid.geometry, 1), grid.clamp_log_odds)  # fmt: skip
     rasterize_beam(grid.geometry, (0.05, 0.05), 0.3, 0.1, [0.5, 0.5], 0.1, rasterizer)

@@ -34,6 +34,7 @@ from framework.kernels._traverse import (
     MODE_COMPOSE,
     MODE_RECORD,
     MODE_SET,
+    MODE_SUM,
     clamp,
     compose_add,
     fixed_point_bits,
@@ -195,8 +196,12 @@ def _bayes_increments(masses, k, pmin, pmax, inc):
 
 @njit(cache=True, nogil=True, inline="always")
 def _add_clamped(lo, obs, f, x, lmin, lmax, mode):
-    """``L_f = clamp(L_f + x)``, or composed into cell ``f``'s map (``MODE_COMPOSE``)."""
-    if mode == MODE_COMPOSE:
+    """``L_f = clamp(L_f + x)``, or composed into cell ``f``'s map (``MODE_COMPOSE``), or
+    added to its sum (``MODE_SUM``: ``+ 0.0`` turns a ``-0.0`` increment into ``+0.0``, so
+    an updated cell's sum never keeps the ``-0.0`` that marks it untouched)."""
+    if mode == MODE_SUM:
+        lo[f] = lo[f] + (x + 0.0)
+    elif mode == MODE_COMPOSE:
         compose_add(lo, f, x, lmin, lmax)
     else:
         lo[f] = clamp(lo[f] + x, lmin, lmax)
@@ -443,8 +448,12 @@ def beam_body(target, win, post, cum, memo, bits, masses, b, n, cx, cy, dx, dy, 
     return total
 
 
-def _make_kernels(stamp):
-    """Build the batch kernels; ``stamp`` only enters their cache key (see above)."""
+def _make_batch_kernel(stamp, sums):
+    """The batch kernel onto a grid (``sums`` False) or into summed increments (True): one
+    body, two functions (``sums`` is a constant of each, and enters its cache key as
+    ``stamp`` does; numba prunes the branches on it), so the first carries no code for the
+    second: as a runtime flag that code cost it 3 %, and reading the grid's shape from
+    ``log_odds`` instead of ``observed`` 18 % (by what LLVM made of it; not understood)."""
 
     # error_model="numpy": no zero-division branch per division; every divisor is checked
     # non-zero before the call (resolution > 0, 1 - p with p clipped below 1, s >= 1e-4)
@@ -457,12 +466,22 @@ def _make_kernels(stamp):
         ``logit(clip(free_probability))``; ``fs``/``ks`` are scratch (:func:`_split_scratch`).
         A 3-D ``log_odds`` (height, width, 3) holds composed maps (``bayes`` only, see
         :func:`._traverse.compose_add`): the beams are composed into them, to be applied to
-        a grid by :func:`merge_composed`."""
+        a grid by :func:`merge_composed`. The ``sums`` kernel (:data:`sum_beams_kernel`)
+        adds the beams' increments to the 2-D ``log_odds`` of summed increments instead
+        (``bayes`` only, ``MODE_SUM``, started at ``-0.0``; pass infinite clamps), to be added
+        to a grid by :func:`merge_increments`; its ``observed`` is not used (pass an empty
+        one). Returns -1 (nothing done) for sums with ``thesis``."""
         if stamp < 0:
             return -1
-        height, width = observed.shape
+        if sums:
+            if rule != BAYES:
+                return -1
+            height, width = log_odds.shape
+            obs = observed
+        else:
+            height, width = observed.shape
+            obs = observed.reshape(width * height)
         lo = log_odds.reshape(log_odds.size)
-        obs = observed.reshape(width * height)
         win, post, cum, memo = _split_scratch(fs, ks, masses.shape[1])
         memo[4][0] = -1
         bits = fixed_point_bits(width, height)
@@ -471,7 +490,11 @@ def _make_kernels(stamp):
         mode = MODE_ADD if rule == BAYES else MODE_SET
         if log_odds.ndim == 3:
             mode = MODE_COMPOSE
+        elif sums:
+            mode = MODE_SUM
         value = np.float32(free_value if rule == BAYES else clamp(free_value, lmin, lmax))
+        if sums:
+            value += np.float32(0.0)  # -0.0 -> +0.0: MODE_SUM's untouched cells hold -0.0
         target = (lo, obs, mode, value, np.float32(lmin), np.float32(lmax), ks[:0], ks[:0],
                   width, height)  # fmt: skip
         total = 0
@@ -491,6 +514,12 @@ def _make_kernels(stamp):
                                dy, uw, qc, u_free, t_hi, pmin, pmax, lmin, lmax, rasterizer,
                                rule)  # fmt: skip
         return total
+
+    return apply_beams_kernel
+
+
+def _make_kernels(stamp):
+    """Build the batch kernels; ``stamp`` only enters their cache key (see above)."""
 
     @njit(cache=True, nogil=True, _nrt=False)
     def rasterize_one(ox, oy, res, width, height, x, y, angle, window_start, masses, n,
@@ -526,10 +555,10 @@ def _make_kernels(stamp):
             out_iy[c] = out_f[c] // width
         return k
 
-    return apply_beams_kernel, rasterize_one
+    return _make_batch_kernel(stamp, False), _make_batch_kernel(stamp, True), rasterize_one
 
 
-apply_beams_kernel, rasterize_one = _make_kernels(_TRAVERSE_STAMP)
+apply_beams_kernel, sum_beams_kernel, rasterize_one = _make_kernels(_TRAVERSE_STAMP)
 
 
 @njit(cache=True, nogil=True, _nrt=False)
@@ -549,27 +578,31 @@ def merge_composed(log_odds, observed, cm, r0, r1, c0, c1):
                 cm[iy, ix, 2] = np.inf
 
 
+UNTOUCHED_SUM = 0x80000000
+"""The bits of float32 ``-0.0``: a summed-increments cell no beam updated (``MODE_SUM``)."""
+
+
 @njit(cache=True, nogil=True, error_model="numpy")
-def merge_increments(lo, obs, inc, touched, width, r0, r1, c0, c1, lmin, lmax):
+def merge_increments(lo, obs, inc, inc_bits, width, r0, r1, c0, c1, lmin, lmax):
     """Add the second core's summed increments to the grid over rows ``r0:r1``, columns
-    ``c0:c1``, clamped once to ``[lmin, lmax]`` (float32), where it updated a cell
-    (``touched``; the other cells keep their bits, even outside the clamps); mark those
-    cells observed; reset ``inc``/``touched`` for the next batch. Flat arrays (``observed``
-    and ``touched`` as uint8), worked through row views: indexing the whole arrays at a
+    ``c0:c1``, clamped once to ``[lmin, lmax]`` (float32), where it updated a cell (its sum
+    is no longer ``-0.0``: ``inc_bits``, the same memory as uint32, differs from
+    :data:`UNTOUCHED_SUM`; the other cells keep their bits, even outside the clamps); mark
+    those cells observed; reset ``inc`` to ``-0.0`` for the next batch. Flat arrays
+    (``observed`` as uint8), worked through row views: indexing the whole arrays at a
     computed offset kept numba's negative-index fix-up in the loops, which then did not
     vectorise (four times slower)."""
     for iy in range(r0, r1):
         a, b = iy * width + c0, iy * width + c1
-        row_lo, row_inc, row_obs, row_t = lo[a:b], inc[a:b], obs[a:b], touched[a:b]
+        row_lo, row_inc, row_bits, row_obs = lo[a:b], inc[a:b], inc_bits[a:b], obs[a:b]
         for i in range(b - a):
+            t = row_bits[i] != UNTOUCHED_SUM
             x = row_lo[i] + row_inc[i]
             x = lmin if x < lmin else x
             x = lmax if x > lmax else x
-            row_lo[i] = x if row_t[i] != 0 else row_lo[i]
-        for i in range(b - a):
-            row_obs[i] |= row_t[i]
-        row_inc[:] = 0.0
-        row_t[:] = 0
+            row_lo[i] = x if t else row_lo[i]
+            row_obs[i] |= np.uint8(t)
+        row_inc[:] = -0.0
 
 
 SPLIT_SAMPLES = 1024

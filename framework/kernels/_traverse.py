@@ -26,7 +26,9 @@ width, height)``: flat log-odds and observed arrays and what to do with each cel
 it into ``out_ix/out_iy``, add ``value`` to it, or set it to ``value``; clamped to
 ``[lmin, lmax]``). In ``MODE_COMPOSE`` ``lo`` holds three float32 per cell, the clamped
 additions composed into one map (:func:`compose_add`), for the second core's share of a
-batch (:mod:`framework.beam_update`).
+batch (:mod:`framework.beam_update`); in ``MODE_SUM`` one float32 per cell, the sum of the
+increments, unclamped and with no ``observed`` mark (the sums start at ``-0.0``, which any
+addition of a value other than ``-0.0`` leaves, so the sum's bits tell a cell updated).
 """
 
 from __future__ import annotations
@@ -52,6 +54,7 @@ MODE_RECORD = 0
 MODE_ADD = 1
 MODE_SET = 2
 MODE_COMPOSE = 3
+MODE_SUM = 4
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -183,6 +186,8 @@ def free_walk(target, ray, state, n0, t1, t_stop, u_free):
             if mode == MODE_ADD:
                 lo[f] = clamp(lo[f] + value, lmin, lmax)
                 obs[f] = True
+            elif mode == MODE_SUM:
+                lo[f] = lo[f] + value
             elif mode == MODE_COMPOSE:
                 compose_add(lo, f, value, lmin, lmax)
             elif mode == MODE_SET:
@@ -270,6 +275,28 @@ def _columns_add(lo, obs, k, walk, base, step, r_in, st_min, value, lmin, lmax):
         lo[c] = clamp(lc + value, lmin, lmax)
         obs[a] = True
         obs[c] = True
+        rows += r_out - r_in
+        r_in = r_next
+        big_y += d_y
+        base += step
+    return k + abs(rows), r_in
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _columns_sum(lo, k, walk, base, step, r_in, st_min, value):
+    """:func:`_columns_add` into summed increments (``MODE_SUM``): no clamp, no
+    ``observed`` mark, so two stores a column, not four."""
+    big_y, d_y, out_add, next_add, bits = walk
+    rows = 0
+    for _ in range(k):
+        r_out = (big_y + out_add) >> bits
+        r_next = (big_y + next_add) >> bits
+        a = np.uint64(base + r_in * st_min)
+        c = np.uint64(base + r_out * st_min)
+        la = lo[a]
+        lc = lo[c]
+        lo[a] = la + value
+        lo[c] = lc + value
         rows += r_out - r_in
         r_in = r_next
         big_y += d_y
@@ -394,6 +421,8 @@ def free_columns(target, ray, state, n0, bits, t_lim):
     base, step = maj * st_maj, s_maj * st_maj
     if mode == MODE_ADD:
         n, r_in = _columns_add(lo, obs, k, walk, base, step, r_in, st_min, value, lmin, lmax)
+    elif mode == MODE_SUM:
+        n, r_in = _columns_sum(lo, k, walk, base, step, r_in, st_min, value)
     elif mode == MODE_COMPOSE:
         n, r_in = _columns_compose(lo, k, walk, base, step, r_in, st_min, value, lmin, lmax)
     elif mode == MODE_SET:

@@ -20,6 +20,7 @@ from numba import njit
 import framework.beam_update as bu
 from framework.beam_update import RASTERIZERS, BeamBatch, apply_beams, plan_threads
 from framework.grid import GridGeometry, OccupancyGrid
+from framework.kernels._beam_update import UNTOUCHED_SUM
 from framework.kernels._traverse import compose_add
 from tests.kernels.test_update_rules import random_batch
 
@@ -189,6 +190,11 @@ def test_every_split_gives_the_one_core_grid(rasterizer):
         assert (cm[..., 2] == np.inf).all()
 
 
+def untouched(inc: np.ndarray) -> bool:
+    """Whether every summed-increments cell still holds -0.0, the mark of no update."""
+    return bool((inc.view(np.uint32) == UNTOUCHED_SUM).all())
+
+
 def _args(grid: OccupancyGrid, batch: BeamBatch, rasterizer: str = "center_point") -> tuple:
     """``apply_beams``'s kernel arguments for ``bayes`` with ``rasterizer``, free p 0.3."""
     g = grid.geometry
@@ -321,8 +327,7 @@ def test_coordinates_near_float_precision_leave_no_private_cell_behind(merge):
     two = OccupancyGrid(geometry)
     if merge == "increments":
         bu._apply_two_cores_balanced(_args(two, far), far, geometry, FixedSplit(k, 1))
-        inc, touched = bu._increment_grids(geometry.shape)
-        assert not inc.any() and not touched.any()
+        assert untouched(bu._increment_grids(geometry.shape))
     else:
         bu._apply_two_cores(_args(two, far), far, geometry, bu.ThreadPlan(2, 1, (0, 0), None))
     later = scans(geometry, 2, seed=5)  # on a grid whose clamps never bind

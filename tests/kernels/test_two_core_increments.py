@@ -29,6 +29,7 @@ from tests.kernels.test_two_core import (
     assert_same_updates,
     scans,
     start_grid,
+    untouched,
 )
 from tests.kernels.test_update_rules import random_batch
 
@@ -165,8 +166,7 @@ def test_every_split_gives_the_one_core_grid_and_resets_the_private_grid(rasteri
         two = grid.copy()
         n_two = balanced(two, batch, FixedSplit(len(batch), split), rasterizer)
         assert_same_updates(one, two, n_one, n_two)
-        inc, touched = bu._increment_grids(geometry.shape)
-        assert not inc.any() and not touched.any()  # the merge reset all of it
+        assert untouched(bu._increment_grids(geometry.shape))  # the merge reset all of it
 
 
 @pytest.mark.parametrize("min_beams", [1, 3, 8])
@@ -234,34 +234,38 @@ def test_a_batch_the_first_core_finishes_alone_is_exactly_one_cores(monkeypatch)
     np.testing.assert_array_equal(two.log_odds, one.log_odds)  # bit for bit, clamps too
     np.testing.assert_array_equal(two.observed, one.observed)
     assert n_two == n_one
-    inc, touched = bu._increment_grids(geometry.shape)
-    assert not inc.any() and not touched.any()
+    assert untouched(bu._increment_grids(geometry.shape))
 
 
 def test_the_merge_adds_and_clamps_touched_cells_and_leaves_the_rest_bit_for_bit():
     rng = np.random.default_rng(4)
     shape = (7, 9)
     lmin, lmax = np.float32(-2.0), np.float32(2.5)
-    lo = rng.uniform(lmin, lmax, shape).astype(np.float32)
+    # some cells start outside the clamps: touched ones are clamped, the rest keep their bits
+    lo = rng.uniform(lmin - 1, lmax + 1, shape).astype(np.float32)
     obs = rng.uniform(size=shape) < 0.3
     touched = rng.uniform(size=shape) < 0.5
-    inc = np.where(touched, rng.uniform(-4, 4, shape), 0.0).astype(np.float32)
+    # untouched sums are -0.0; a touched sum may be exactly +0.0 (still clamped and observed)
+    inc = np.where(touched, rng.uniform(-4, 4, shape), -0.0).astype(np.float32)
+    zero_sum = touched & (rng.uniform(size=shape) < 0.3)
+    inc[zero_sum] = 0.0
     box = (1, 6, 2, 8)
-    expect_lo, expect_obs = lo.copy(), obs.copy()
     r0, r1, c0, c1 = box
     inner = np.zeros(shape, bool)
     inner[r0:r1, c0:c1] = True
     hit = inner & touched
+    assert (hit & zero_sum & ((lo < lmin) | (lo > lmax))).any()  # the case is exercised
+    assert (~hit & ((lo < lmin) | (lo > lmax))).any()
+    expect_lo, expect_obs = lo.copy(), obs.copy()
     expect_lo[hit] = np.clip(lo[hit] + inc[hit], lmin, lmax)
     expect_obs |= hit
-    inc0, touched0 = inc.copy(), touched.copy()
-    bu._merge_increments(lo, obs, inc, touched, box, (lmin, lmax))
+    inc0 = inc.copy()
+    bu._merge_increments(lo, obs, inc, box, (lmin, lmax))
     assert _k.merge_increments.signatures
     np.testing.assert_array_equal(lo, expect_lo)  # untouched cells: the same bits
     np.testing.assert_array_equal(obs, expect_obs)
-    assert not inc[inner].any() and not touched[inner].any()
-    np.testing.assert_array_equal(inc[~inner], inc0[~inner])  # outside the box: left
-    np.testing.assert_array_equal(touched[~inner], touched0[~inner])
+    assert untouched(inc[inner])
+    np.testing.assert_array_equal(inc[~inner].view(np.uint32), inc0[~inner].view(np.uint32))
 
 
 def test_with_clamps_binding_the_second_part_is_added_and_clamped_once():
