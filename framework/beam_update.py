@@ -37,6 +37,8 @@ from __future__ import annotations
 import math
 import os
 import threading
+import time
+from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor, wait
 from dataclasses import dataclass
 from typing import Literal
@@ -324,27 +326,11 @@ so the box's cell of slack holds the kernels' rounding."""
 
 
 def _box(beams: BeamBatch, g: GridGeometry, b0: int) -> tuple[int, int, int, int]:
-    """Rows and columns (half-open, clipped to the grid) that beams ``b0:`` may write: their
-    origins widened by their longest reach, and a cell of rounding."""
-    x_min, x_max, y_min, y_max, reach = _k.reach_extent(
-        beams.origins_m, beams.window_start_m, beams.n_bins, beams.bin_width_m, b0)  # fmt: skip
-    far = max(abs(x_min), abs(x_max), abs(y_min), abs(y_max), abs(g.origin_x_m),
-              abs(g.origin_y_m)) + reach  # fmt: skip
-    if far / g.resolution_m > BOX_EXACT_CELLS:
-        # an ulp of these coordinates nears a cell: the kernels' cells (computed in cell
-        # coordinates) may lie outside a box computed in metres; merge the whole grid
-        return 0, g.height, 0, g.width
-
-    def cells(v: float, size: int) -> float:  # a finite window's reach may still overflow
-        return min(max(v, -2.0), size + 2.0)
-
-    lo_x = cells((x_min - reach - g.origin_x_m) / g.resolution_m, g.width)
-    hi_x = cells((x_max + reach - g.origin_x_m) / g.resolution_m, g.width)
-    lo_y = cells((y_min - reach - g.origin_y_m) / g.resolution_m, g.height)
-    hi_y = cells((y_max + reach - g.origin_y_m) / g.resolution_m, g.height)
-    c0, c1 = max(0, int(math.floor(lo_x)) - 1), min(g.width, int(math.floor(hi_x)) + 2)
-    r0, r1 = max(0, int(math.floor(lo_y)) - 1), min(g.height, int(math.floor(hi_y)) + 2)
-    return r0, max(r0, r1), c0, max(c0, c1)
+    """Rows and columns (half-open, clipped to the grid) that beams ``b0:`` may write
+    (:func:`framework.kernels._beam_update.merge_box`)."""
+    return _k.merge_box(beams.origins_m, beams.window_start_m, beams.n_bins, beams.bin_width_m,
+                        b0, float(g.origin_x_m), float(g.origin_y_m), float(g.resolution_m),
+                        g.width, g.height, BOX_EXACT_CELLS)  # fmt: skip
 
 
 def plan_threads(
@@ -430,14 +416,16 @@ def _composed_maps(shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _increment_grids(shape: tuple[int, int]) -> np.ndarray:
-    """The second core's private grid of summed increments, float32 ``-0.0`` (a cell no beam
-    updated; the kernel's ``MODE_SUM`` writes no ``observed`` marks, half the stores of a
-    free-cell column), per calling thread and grid shape, as :func:`_composed_maps` (the
-    merge resets it)."""
-    if getattr(_PRIVATE, "inc_shape", None) != shape or getattr(_PRIVATE, "inc_dirty", False):
-        _PRIVATE.inc = np.full(shape, -0.0, np.float32)
+    """The second core's private grid of summed increments (float32), per calling thread and
+    grid shape. Its contents are left from the last batch: the second core sets it to
+    ``-0.0`` (a cell no beam updated; the kernel's ``MODE_SUM`` writes no ``observed`` marks,
+    half the stores of a free-cell column) before its first claim, and the merge only reads
+    it. Why there and not in the merge: memory the other core wrote last must travel to the
+    core that writes it next, and in the kernel's scattered stores that cost the second core
+    10-30 % of its rate on the room benchmark (a sequential fill pays it once, in bulk)."""
+    if getattr(_PRIVATE, "inc_shape", None) != shape:
+        _PRIVATE.inc = np.empty(shape, np.float32)
         _PRIVATE.inc_shape = shape
-        _PRIVATE.inc_dirty = False
     return _PRIVATE.inc
 
 
@@ -466,40 +454,24 @@ _LMIN_ARG = 14  # the kernel's log-odds clamps (lmin, lmax) are arguments 14 and
 
 @dataclass
 class _Handover:
-    """What the two threads of a batch share: for composed maps the merge's ``box`` (found
-    by the second core when the plan has none, after its beams); for summed increments the
-    ``barrier`` both pass once their beams are done, before each merges half the box
-    (broken when either thread's part fails: then nothing is merged)."""
+    """What the two threads of a composed batch share: the merge's ``box`` (found by the
+    second core when the plan has none, after its beams)."""
 
     box: tuple[int, int, int, int] | None
-    barrier: threading.Barrier | None = None
-
-    def release(self) -> None:
-        """Break the barrier, if there is one: the other thread must not wait for this."""
-        if self.barrier is not None:
-            self.barrier.abort()
 
 
-def _merge_increments(
-    lo: np.ndarray,
-    obs: np.ndarray,
-    inc: np.ndarray,
-    rows: tuple,
-    clamps: tuple,
-) -> None:
-    """:func:`framework.kernels._beam_update.merge_increments` of the box ``rows`` (rows,
-    then columns) on the 2-D grid and private sums, as the flat views it takes; the
-    ``clamps`` (log-odds) as float32."""
+def _end_args(args: tuple, inc: np.ndarray, beams: BeamBatch, g: GridGeometry) -> tuple:
+    """What the end-of-batch kernels take after the split
+    (:func:`framework.kernels._beam_update.merge_half`): the beams and geometry of the merge
+    box, the grid and private sums as the flat views the merge takes (``observed`` as
+    uint8, the sums also as uint32), the grid's size and the clamps (log-odds) as float32."""
+    lo, obs = args[0], args[1]
     flat_inc = inc.reshape(-1)
-    flat = (lo.reshape(-1), obs.reshape(-1).view(np.uint8), flat_inc, flat_inc.view(np.uint32))
-    _k.merge_increments(*flat, lo.shape[1], *rows, np.float32(clamps[0]), np.float32(clamps[1]))
-
-
-def _halves(box: tuple[int, int, int, int]) -> tuple[tuple, tuple]:
-    """The merge box split by rows: this thread's half and the second core's."""
-    r0, r1, c0, c1 = box
-    mid = (r0 + r1) // 2
-    return (r0, mid, c0, c1), (mid, r1, c0, c1)
+    return (beams.origins_m, beams.window_start_m, beams.n_bins, beams.bin_width_m,
+            float(g.origin_x_m), float(g.origin_y_m), float(g.resolution_m), BOX_EXACT_CELLS,
+            lo.reshape(-1), obs.reshape(-1).view(np.uint8), flat_inc, flat_inc.view(np.uint32),
+            g.width, g.height, np.float32(args[_LMIN_ARG]),
+            np.float32(args[_LMIN_ARG + 1]))  # fmt: skip
 
 
 def _second_core(
@@ -583,8 +555,6 @@ class _Claims:
         self.started = self.closed = False
         self._lock = threading.Lock()
         self._first = threading.Event()  # this thread has made its first claim (or gave up)
-        self._box_lock = threading.Lock()
-        self._box: tuple[int, int, int, int] | None = None
 
     def _size(self) -> int:
         return min(self.hi - self.lo, max(self.min_beams, (self.hi - self.lo) // 4))
@@ -609,15 +579,6 @@ class _Claims:
             b1 = self.hi
             self.hi -= self._size()
             return self.hi, b1
-
-    def split_box(self, beams: BeamBatch, g: GridGeometry) -> tuple[int, int, int, int]:
-        """The merge box of the beams from the split on (:func:`_box`), once both cores are
-        done claiming: computed by whichever core asks first (the other would be waiting
-        for it anyway)."""
-        with self._box_lock:
-            if self._box is None:
-                self._box = _box(beams, g, self.hi)
-            return self._box
 
     def first_claimed(self) -> None:
         """The caller is past its first claim (or will make none): the second core may claim."""
@@ -645,38 +606,65 @@ class _Claims:
             return self.closed
 
 
+FINISH_SPINS = 200_000
+"""Reads of a flag per call of the end-of-batch kernels (a few hundred microseconds) before
+Python gets control back: to check for the second core's task having failed, for Ctrl-C,
+and to sleep :data:`FINISH_SLEEP_S` between calls while a wait drags on."""
+FINISH_SLEEP_S = 50e-6
+
+
+def _wait_loop(call: Callable[[], int], far: Future | None = None) -> bool:
+    """Call an end-of-batch kernel until it is done (True) or the batch aborted (False).
+    ``far``: the second core's task, which when it has ended while this waits has failed
+    (or just finished, which one more call tells)."""
+    while True:
+        st = call()
+        if st == _k.FINISH_DONE:
+            return True
+        if st == _k.FINISH_ABORTED:
+            return False
+        if far is not None and far.done():
+            return call() == _k.FINISH_DONE
+        time.sleep(FINISH_SLEEP_S)
+
+
+def _merge_second_half(sync: np.ndarray, end: tuple) -> None:
+    """The second core's half of the merge box (:func:`framework.kernels._beam_update.
+    merge_half`; ``end``: :func:`_end_args`), once both cores have met."""
+    _k.merge_half(sync, 1, *end)
+
+
 def _second_core_balanced(
     args: tuple,
     inc: np.ndarray,
     g: GridGeometry,
     beams: BeamBatch,
     claims: _Claims,
-    hand: _Handover,
-    clamps: tuple,
+    sync: np.ndarray,
 ) -> int:
-    """The pool thread's side of a balanced batch: claims from the back, summing their
-    increments into the private grid, then (once both cores are done) its half of the
-    merge. Nothing at all if the batch was closed before it started."""
+    """The pool thread's side of a balanced batch (``args`` the grid's kernel arguments):
+    sets the private grid to ``-0.0``, claims from the back, summing their increments into
+    it, then (once both cores are done) its half of the merge. Nothing at all if the batch
+    was closed before it started; no merge if the caller failed or was interrupted before
+    both had met."""
     if not claims.check_in():
         return 0
     total = 0
-    box = None
     try:
+        inc.fill(-0.0)  # on this core: see _increment_grids
+        sum_args = _increment_args(args)
+        end = _end_args(args, inc, beams, g)  # before the beams: little Python after them
+        meet = lambda: _k.meet(sync, 1, FINISH_SPINS)  # noqa: E731
         while (part := claims.back()) is not None:
-            total += _compose_part(_beam_slice(args, *part), inc, _NO_OBSERVED, g)
-        if claims.hi < len(beams):
-            box = claims.split_box(beams, g)  # while the other core may still be working
+            total += _compose_part(_beam_slice(sum_args, *part), inc, _NO_OBSERVED, g)
+        # published by meet's release store; the split is final once this core's claims are
+        sync[_k.SYNC_COUNT], sync[_k.SYNC_SPLIT] = total, claims.hi
+        if _wait_loop(meet):
+            _merge_second_half(sync, end)
     except BaseException:
-        hand.release()
+        sync[_k.SYNC_ABORT] = 1
         claims.abandon()
         raise
-    assert hand.barrier is not None
-    try:
-        hand.barrier.wait()
-    except threading.BrokenBarrierError:  # the first thread's part failed: merge nothing
-        return total
-    if box is not None:
-        _merge_increments(args[0], args[1], inc, _halves(box)[1], clamps)
     return total
 
 
@@ -691,50 +679,45 @@ def _apply_two_cores_balanced(
     split, and so the rounding and the clamps, depend on timing). A split fixed in advance
     from estimated costs left one core waiting for the other whenever the estimate, the
     second core's wake-up or the machine was off: on the room benchmark the second part
-    took 2.3 to 3.6 ms against 2.2 to 2.7 ms for the first. ``claims`` (tests) fixes how the
-    beams are claimed."""
-    lo, obs = args[0], args[1]
+    took 2.3 to 3.6 ms against 2.2 to 2.7 ms for the first. The end (meeting, the merge,
+    waiting for the other half) runs in numba with the GIL released
+    (:func:`framework.kernels._beam_update.finish_increments`): as Python (a barrier, then
+    joining the task) it took 120-200 us from the last beam to the return, most of it in
+    hand-overs of the GIL. ``claims`` (tests) fixes how the beams are claimed."""
     n = len(beams)
-    inc = _increment_grids(lo.shape)
-    _PRIVATE.inc_dirty = True  # until merged: arrays left by an interrupted call are rebuilt
-    far_args = _increment_args(args)
+    inc = _increment_grids(args[0].shape)
     claims = _Claims(n) if claims is None else claims
-    hand = _Handover(None, threading.Barrier(2))
-    clamps = (args[_LMIN_ARG], args[_LMIN_ARG + 1])  # float32 values, as Python floats
+    sync = np.zeros(_k.SYNC_SIZE, np.int64)
     far: Future | None = None
     total = 0
     try:
         # inside the try: an interrupt right after the task is queued still releases it
-        far = _pool().submit(_second_core_balanced, far_args, inc, g, beams, claims,
-                             hand, clamps)  # fmt: skip
+        far = _pool().submit(_second_core_balanced, args, inc, g, beams, claims, sync)
         fs, ks = _scratch(beams.masses.shape[1], beams.bin_width_m / g.resolution_m, g.width,
                           g.height)  # fmt: skip
+        # before the beams: the Python between the last beam and the end is little, as the
+        # second core, done at about the same time, may be waiting for the GIL meanwhile
+        finish = (sync, *_end_args(args, inc, beams, g), FINISH_SPINS)
         try:
             while (part := claims.front()) is not None:
                 total += int(_k.apply_beams_kernel(*_beam_slice(args, *part), fs, ks))
         finally:
             claims.first_claimed()  # also if front() is overridden or this part failed
         if claims.close_unless_started():
-            _PRIVATE.inc_dirty = False  # the second core will touch nothing
-            return total
-        assert hand.barrier is not None
-        hand.barrier.wait()  # broken if the second core's part failed
-        if claims.hi < n:  # the box is usually found by the second core, before the barrier
-            _merge_increments(lo, obs, inc, _halves(claims.split_box(beams, g))[0],
-                              clamps)  # fmt: skip
+            return total  # the second core will touch nothing
+        if not _wait_loop(lambda: _k.finish_increments(*finish), far):
+            _join(far)  # the second core failed: its error is raised here
+            raise RuntimeError("the second core stopped without an error")  # pragma: no cover
     except BaseException:
-        # failed or interrupted: the second core stops claiming and, unless both had passed
-        # the barrier, merges nothing (past it, its half of the box is merged and this
-        # half is not); its error, if it had one, is raised here
-        hand.release()
+        # failed or interrupted: the second core stops claiming and, unless both had met,
+        # merges nothing (past that, its half of the box may be merged and this half not);
+        # its error, if it had one, is raised here, once its thread is done with the grid
+        sync[_k.SYNC_ABORT] = 1
         claims.abandon()
         if far is not None:
             _join(far)
         raise
-    assert far is not None
-    total += _join(far)
-    _PRIVATE.inc_dirty = False
-    return total
+    return total + int(sync[_k.SYNC_COUNT])
 
 
 _SCRATCH = threading.local()
@@ -865,11 +848,14 @@ def warm_up(
             np.repeat(beam.n_bins, 2), 0.1,
         )  # fmt: skip
         apply_beams(grid, two, rasterizer=rasterizer, rule=rule, threads=2, merge=merge)
-        if merge == "increments":  # a batch this small stays on one core: sum, merge by hand
+        if merge == "increments":  # a batch this small stays on one core: its end by hand
             inc = np.full(grid.log_odds.shape, -0.0, np.float32)
-            r_code, u_code = _codes(rasterizer, rule)
-            args = _increment_args(_kernel_args(grid, two, r_code, u_code, 0.3))
-            _compose_part(args, inc, _NO_OBSERVED, grid.geometry)
-            _merge_increments(grid.log_odds, grid.observed, inc,
-                              _box(two, grid.geometry, 1), grid.clamp_log_odds)  # fmt: skip
+            args = _kernel_args(grid, two, *_codes(rasterizer, rule), 0.3)
+            _compose_part(_increment_args(args), inc, _NO_OBSERVED, grid.geometry)
+            sync = np.zeros(_k.SYNC_SIZE, np.int64)
+            end = _end_args(args, inc, two, grid.geometry)
+            sync[_k.SYNC_SPLIT] = 1
+            _k.meet(sync, 1, 1)  # the second core arrives, and does not wait
+            _k.merge_half(sync, 1, *end)
+            _k.finish_increments(sync, *end, 1)
     rasterize_beam(grid.geometry, (0.05, 0.05), 0.3, 0.1, [0.5, 0.5], 0.1, rasterizer)

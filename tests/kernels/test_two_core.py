@@ -20,7 +20,6 @@ from numba import njit
 import framework.beam_update as bu
 from framework.beam_update import RASTERIZERS, BeamBatch, apply_beams, plan_threads
 from framework.grid import GridGeometry, OccupancyGrid
-from framework.kernels._beam_update import UNTOUCHED_SUM
 from framework.kernels._traverse import compose_add
 from tests.kernels.test_update_rules import random_batch
 
@@ -190,11 +189,6 @@ def test_every_split_gives_the_one_core_grid(rasterizer):
         assert (cm[..., 2] == np.inf).all()
 
 
-def untouched(inc: np.ndarray) -> bool:
-    """Whether every summed-increments cell still holds -0.0, the mark of no update."""
-    return bool((inc.view(np.uint32) == UNTOUCHED_SUM).all())
-
-
 def _args(grid: OccupancyGrid, batch: BeamBatch, rasterizer: str = "center_point") -> tuple:
     """``apply_beams``'s kernel arguments for ``bayes`` with ``rasterizer``, free p 0.3."""
     g = grid.geometry
@@ -315,7 +309,9 @@ def test_a_finite_but_huge_window_start_runs_on_two_cores(merge):
 @pytest.mark.parametrize("merge", ["composed", "increments"])
 def test_coordinates_near_float_precision_leave_no_private_cell_behind(merge):
     # 600 beams from x = 3.9e15 m (an ulp there is half a metre, five cells): the merge box
-    # must cover every cell the second core wrote, or a stale sum reaches a later batch
+    # must cover every cell the second core wrote, or its update is lost (increments: the
+    # observed marks and count differ from one core's) or a stale map reaches a later
+    # batch (composed)
     from tests.kernels.test_two_core_increments import FixedSplit
 
     geometry = GridGeometry(0.1, 60, 45)
@@ -326,10 +322,13 @@ def test_coordinates_near_float_precision_leave_no_private_cell_behind(merge):
     assert bu._box(far, geometry, 0) == (0, geometry.height, 0, geometry.width)
     two = OccupancyGrid(geometry)
     if merge == "increments":
-        bu._apply_two_cores_balanced(_args(two, far), far, geometry, FixedSplit(k, 1))
-        assert untouched(bu._increment_grids(geometry.shape))
-    else:
-        bu._apply_two_cores(_args(two, far), far, geometry, bu.ThreadPlan(2, 1, (0, 0), None))
+        one = OccupancyGrid(geometry)
+        n1 = apply_beams(one, far, threads=1)
+        n2 = bu._apply_two_cores_balanced(_args(two, far), far, geometry, FixedSplit(k, 1))
+        assert n1 == n2 and one.observed.any()
+        np.testing.assert_array_equal(one.observed, two.observed)
+        return  # the second core sets its private sums to -0.0 before each batch
+    bu._apply_two_cores(_args(two, far), far, geometry, bu.ThreadPlan(2, 1, (0, 0), None))
     later = scans(geometry, 2, seed=5)  # on a grid whose clamps never bind
     fresh = OccupancyGrid(geometry, clamp_min=1e-12, clamp_max=1 - 1e-12)
     one, again, n1, n2 = run_both(later, fresh, "center_point", merge=merge)

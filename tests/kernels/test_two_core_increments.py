@@ -29,7 +29,6 @@ from tests.kernels.test_two_core import (
     assert_same_updates,
     scans,
     start_grid,
-    untouched,
 )
 from tests.kernels.test_update_rules import random_batch
 
@@ -156,17 +155,19 @@ def balanced(grid, batch, claims, rasterizer="center_point"):
 
 
 @pytest.mark.parametrize("rasterizer", RASTERIZERS)
-def test_every_split_gives_the_one_core_grid_and_resets_the_private_grid(rasterizer):
+def test_every_split_gives_the_one_core_grid_from_a_private_grid_left_dirty(rasterizer):
     geometry = GridGeometry(0.1, 31, 23)
     batch = unclamped_batch(7, 30, geometry, False)  # origins inside and outside the grid
     grid = moderate_grid(geometry, 1)
     one = grid.copy()
     n_one = apply_beams(one, batch, rasterizer=rasterizer, threads=1)
     for split in range(1, len(batch) + 1):
+        # what a batch leaves in the private grid (or an interrupted one): the second core
+        # starts from -0.0 whatever it holds
+        bu._increment_grids(geometry.shape)[...] = 1.5 if split % 2 else -0.0
         two = grid.copy()
         n_two = balanced(two, batch, FixedSplit(len(batch), split), rasterizer)
         assert_same_updates(one, two, n_one, n_two)
-        assert untouched(bu._increment_grids(geometry.shape))  # the merge reset all of it
 
 
 @pytest.mark.parametrize("min_beams", [1, 3, 8])
@@ -226,6 +227,8 @@ def test_a_batch_the_first_core_finishes_alone_is_exactly_one_cores(monkeypatch)
     n_one = apply_beams(one, batch, threads=1)
     gate = threading.Event()
     busy = bu._pool().submit(gate.wait, 30)
+    left = bu._increment_grids(geometry.shape)
+    left[...] = 1.5  # what an earlier batch left there
     two = grid.copy()
     n_two = apply_beams(two, batch, threads=2, merge="increments")
     gate.set()
@@ -234,7 +237,7 @@ def test_a_batch_the_first_core_finishes_alone_is_exactly_one_cores(monkeypatch)
     np.testing.assert_array_equal(two.log_odds, one.log_odds)  # bit for bit, clamps too
     np.testing.assert_array_equal(two.observed, one.observed)
     assert n_two == n_one
-    assert untouched(bu._increment_grids(geometry.shape))
+    assert (left == 1.5).all()  # the second core did not even reset its private grid
 
 
 def test_the_merge_adds_and_clamps_touched_cells_and_leaves_the_rest_bit_for_bit():
@@ -260,12 +263,13 @@ def test_the_merge_adds_and_clamps_touched_cells_and_leaves_the_rest_bit_for_bit
     expect_lo[hit] = np.clip(lo[hit] + inc[hit], lmin, lmax)
     expect_obs |= hit
     inc0 = inc.copy()
-    bu._merge_increments(lo, obs, inc, box, (lmin, lmax))
+    flat_inc = inc.reshape(-1)
+    _k.merge_increments(lo.reshape(-1), obs.reshape(-1).view(np.uint8), flat_inc,
+                        flat_inc.view(np.uint32), shape[1], *box, lmin, lmax)  # fmt: skip
     assert _k.merge_increments.signatures
     np.testing.assert_array_equal(lo, expect_lo)  # untouched cells: the same bits
     np.testing.assert_array_equal(obs, expect_obs)
-    assert untouched(inc[inner])
-    np.testing.assert_array_equal(inc[~inner].view(np.uint32), inc0[~inner].view(np.uint32))
+    np.testing.assert_array_equal(inc.view(np.uint32), inc0.view(np.uint32))  # only read
 
 
 def test_with_clamps_binding_the_second_part_is_added_and_clamped_once():
@@ -411,7 +415,7 @@ INTERRUPT_AT = "threading.Timer({}, lambda: os.kill(os.getpid(), signal.SIGINT))
 
 @pytest.mark.parametrize("merge", ["increments", "composed"])
 def test_an_interrupt_while_waiting_for_the_second_core_leaves_no_thread_stuck(merge):
-    # Ctrl-C arrives while this thread waits for a slow second part (at the barrier): the
+    # Ctrl-C arrives while this thread waits for a slow second part (to meet it): the
     # call raises, the second core is released, and the next two-core batch completes
     out = _run_python(
         _second_core_does(merge, "_compose_part", "time.sleep(0.5)")
@@ -426,7 +430,7 @@ def test_an_interrupt_during_the_second_cores_merge_waits_for_it_before_raising(
     # Ctrl-C while this thread waits for the second core's half of the merge: the call must
     # not return (or raise) while that thread still writes the grid
     out = _run_python(
-        _second_core_does("increments", "_merge_increments", "time.sleep(0.6)")
+        _second_core_does("increments", "_merge_second_half", "time.sleep(0.6)")
         + INTERRUPT_AT.format(0.3)
         + "grid = OccupancyGrid(g)\n"
         "try:\n    run(grid)\nexcept KeyboardInterrupt:\n    print('interrupted')\n"
@@ -480,9 +484,10 @@ def test_warm_up_prepares_the_increments_merge():
     code = (
         "import framework.beam_update as bu\n"
         "from framework.kernels import _beam_update as k\n"
+        "ends = (k.sum_beams_kernel, k.meet, k.merge_half, k.finish_increments)\n"
         "bu.warm_up('center_point', 'bayes', threads=2)\n"
-        "assert not k.merge_increments.signatures\n"
+        "assert not any(f.signatures for f in ends)\n"
         "bu.warm_up('center_point', 'bayes', threads=2, merge='increments')\n"
-        "assert k.merge_increments.signatures\n"
+        "assert all(f.signatures for f in ends)\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
