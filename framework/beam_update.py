@@ -47,6 +47,7 @@ import numpy as np
 
 from framework.grid import GridGeometry, OccupancyGrid
 from framework.kernels import _beam_update as _k
+from framework.kernels import _two_core as _tc
 
 RASTERIZERS = ("exhaustive", "center_point")
 UPDATE_RULES = ("bayes", "thesis")
@@ -327,8 +328,8 @@ so the box's cell of slack holds the kernels' rounding."""
 
 def _box(beams: BeamBatch, g: GridGeometry, b0: int) -> tuple[int, int, int, int]:
     """Rows and columns (half-open, clipped to the grid) that beams ``b0:`` may write
-    (:func:`framework.kernels._beam_update.merge_box`)."""
-    return _k.merge_box(beams.origins_m, beams.window_start_m, beams.n_bins, beams.bin_width_m,
+    (:func:`framework.kernels._two_core.merge_box`)."""
+    return _tc.merge_box(beams.origins_m, beams.window_start_m, beams.n_bins, beams.bin_width_m,
                         b0, float(g.origin_x_m), float(g.origin_y_m), float(g.resolution_m),
                         g.width, g.height, BOX_EXACT_CELLS)  # fmt: skip
 
@@ -415,18 +416,27 @@ def _composed_maps(shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
     return _PRIVATE.cm, _PRIVATE.cobs
 
 
-def _increment_grids(shape: tuple[int, int]) -> np.ndarray:
-    """The second core's private grid of summed increments (float32), per calling thread and
-    grid shape. Its contents are left from the last batch: the second core sets it to
-    ``-0.0`` (a cell no beam updated; the kernel's ``MODE_SUM`` writes no ``observed`` marks,
-    half the stores of a free-cell column) before its first claim, and the merge only reads
-    it. Why there and not in the merge: memory the other core wrote last must travel to the
-    core that writes it next, and in the kernel's scattered stores that cost the second core
-    10-30 % of its rate on the room benchmark (a sequential fill pays it once, in bulk)."""
-    if getattr(_PRIVATE, "inc_shape", None) != shape:
-        _PRIVATE.inc = np.empty(shape, np.float32)
-        _PRIVATE.inc_shape = shape
-    return _PRIVATE.inc
+@dataclass
+class _PrivateSums:
+    """The second core's private grid of summed increments (float32, ``-0.0`` in a cell no
+    beam updated: the kernel's ``MODE_SUM`` writes no ``observed`` marks, half the stores of
+    a free-cell column) and whether it is all ``-0.0`` (``clean``). Only the second core
+    writes it: it resets the merge box once both halves are merged (:func:`_tc.reset_sums`),
+    or the whole grid before its first claim when a batch left it ``clean = False``
+    (failed, interrupted, new). Why not in the merge, as before: memory the other core
+    wrote last must travel to the core that writes it next, and in the kernel's scattered
+    stores that cost the second core 10-30 % of its rate on the room benchmark."""
+
+    inc: np.ndarray
+    clean: bool = False
+
+
+def _increment_grids(shape: tuple[int, int]) -> _PrivateSums:
+    """The :class:`_PrivateSums` of the calling thread for a grid of ``shape``."""
+    sums = getattr(_PRIVATE, "sums", None)
+    if sums is None or sums.inc.shape != shape:
+        sums = _PRIVATE.sums = _PrivateSums(np.empty(shape, np.float32))
+    return sums
 
 
 _NO_OBSERVED = np.zeros(0, np.bool_)
@@ -462,7 +472,7 @@ class _Handover:
 
 def _end_args(args: tuple, inc: np.ndarray, beams: BeamBatch, g: GridGeometry) -> tuple:
     """What the end-of-batch kernels take after the split
-    (:func:`framework.kernels._beam_update.merge_half`): the beams and geometry of the merge
+    (:func:`framework.kernels._two_core.merge_half`): the beams and geometry of the merge
     box, the grid and private sums as the flat views the merge takes (``observed`` as
     uint8, the sums also as uint32), the grid's size and the clamps (log-odds) as float32."""
     lo, obs = args[0], args[1]
@@ -529,7 +539,7 @@ def _apply_two_cores(args: tuple, beams: BeamBatch, g: GridGeometry, plan: Threa
         raise
     total_far = _join(far)
     assert hand.box is not None
-    _k.merge_composed(lo, obs, priv, *hand.box)
+    _tc.merge_composed(lo, obs, priv, *hand.box)
     _PRIVATE.dirty = False
     return total + total_far
 
@@ -619,52 +629,58 @@ def _wait_loop(call: Callable[[], int], far: Future | None = None) -> bool:
     (or just finished, which one more call tells)."""
     while True:
         st = call()
-        if st == _k.FINISH_DONE:
+        if st == _tc.FINISH_DONE:
             return True
-        if st == _k.FINISH_ABORTED:
+        if st == _tc.FINISH_ABORTED:
             return False
         if far is not None and far.done():
-            return call() == _k.FINISH_DONE
+            return call() == _tc.FINISH_DONE
         time.sleep(FINISH_SLEEP_S)
 
 
 def _merge_second_half(sync: np.ndarray, end: tuple) -> None:
-    """The second core's half of the merge box (:func:`framework.kernels._beam_update.
+    """The second core's half of the merge box (:func:`framework.kernels._two_core.
     merge_half`; ``end``: :func:`_end_args`), once both cores have met."""
-    _k.merge_half(sync, 1, *end)
+    _tc.merge_half(sync, 1, *end)
 
 
 def _second_core_balanced(
     args: tuple,
-    inc: np.ndarray,
+    sums: _PrivateSums,
     g: GridGeometry,
     beams: BeamBatch,
     claims: _Claims,
     sync: np.ndarray,
 ) -> int:
     """The pool thread's side of a balanced batch (``args`` the grid's kernel arguments):
-    sets the private grid to ``-0.0``, claims from the back, summing their increments into
-    it, then (once both cores are done) its half of the merge. Nothing at all if the batch
-    was closed before it started; no merge if the caller failed or was interrupted before
-    both had met."""
+    claims from the back, summing their increments into the private grid, then (once both
+    cores are done) its half of the merge, then (once the caller's half is merged) resets
+    the box. Nothing at all if the batch was closed before it started; no merge if the
+    caller failed or was interrupted before both had met."""
     if not claims.check_in():
         return 0
-    total = 0
+    total, inc = 0, sums.inc
     try:
-        inc.fill(-0.0)  # on this core: see _increment_grids
+        if not sums.clean:
+            inc.fill(-0.0)
+        sums.clean = False  # until reset after a merged batch
         sum_args = _increment_args(args)
         end = _end_args(args, inc, beams, g)  # before the beams: little Python after them
-        meet = lambda: _k.meet(sync, 1, FINISH_SPINS)  # noqa: E731
+        meet = lambda: _tc.meet(sync, 1, FINISH_SPINS)  # noqa: E731
         while (part := claims.back()) is not None:
             total += _compose_part(_beam_slice(sum_args, *part), inc, _NO_OBSERVED, g)
         # published by meet's release store; the split is final once this core's claims are
-        sync[_k.SYNC_COUNT], sync[_k.SYNC_SPLIT] = total, claims.hi
-        if _wait_loop(meet):
-            _merge_second_half(sync, end)
+        sync[_tc.SYNC_COUNT], sync[_tc.SYNC_SPLIT] = total, claims.hi
+        if not _wait_loop(meet):
+            return total  # the caller failed or was interrupted: nothing merged
+        _merge_second_half(sync, end)
     except BaseException:
-        sync[_k.SYNC_ABORT] = 1
+        _tc.abort(sync)
         claims.abandon()
         raise
+    # the caller may have returned by now: only this thread's private grid is left to touch
+    reset = end[:8] + (end[10], end[12], end[13])  # the box's arguments, inc, width, height
+    sums.clean = _wait_loop(lambda: _tc.reset_sums(sync, *reset, FINISH_SPINS))
     return total
 
 
@@ -681,23 +697,23 @@ def _apply_two_cores_balanced(
     second core's wake-up or the machine was off: on the room benchmark the second part
     took 2.3 to 3.6 ms against 2.2 to 2.7 ms for the first. The end (meeting, the merge,
     waiting for the other half) runs in numba with the GIL released
-    (:func:`framework.kernels._beam_update.finish_increments`): as Python (a barrier, then
+    (:func:`framework.kernels._two_core.finish_increments`): as Python (a barrier, then
     joining the task) it took 120-200 us from the last beam to the return, most of it in
     hand-overs of the GIL. ``claims`` (tests) fixes how the beams are claimed."""
     n = len(beams)
-    inc = _increment_grids(args[0].shape)
+    sums = _increment_grids(args[0].shape)
     claims = _Claims(n) if claims is None else claims
-    sync = np.zeros(_k.SYNC_SIZE, np.int64)
+    sync = np.zeros(_tc.SYNC_SIZE, np.int64)
     far: Future | None = None
     total = 0
     try:
         # inside the try: an interrupt right after the task is queued still releases it
-        far = _pool().submit(_second_core_balanced, args, inc, g, beams, claims, sync)
+        far = _pool().submit(_second_core_balanced, args, sums, g, beams, claims, sync)
         fs, ks = _scratch(beams.masses.shape[1], beams.bin_width_m / g.resolution_m, g.width,
                           g.height)  # fmt: skip
         # before the beams: the Python between the last beam and the end is little, as the
         # second core, done at about the same time, may be waiting for the GIL meanwhile
-        finish = (sync, *_end_args(args, inc, beams, g), FINISH_SPINS)
+        finish = (sync, *_end_args(args, sums.inc, beams, g), FINISH_SPINS)
         try:
             while (part := claims.front()) is not None:
                 total += int(_k.apply_beams_kernel(*_beam_slice(args, *part), fs, ks))
@@ -705,19 +721,19 @@ def _apply_two_cores_balanced(
             claims.first_claimed()  # also if front() is overridden or this part failed
         if claims.close_unless_started():
             return total  # the second core will touch nothing
-        if not _wait_loop(lambda: _k.finish_increments(*finish), far):
+        if not _wait_loop(lambda: _tc.finish_increments(*finish), far):
             _join(far)  # the second core failed: its error is raised here
             raise RuntimeError("the second core stopped without an error")  # pragma: no cover
     except BaseException:
         # failed or interrupted: the second core stops claiming and, unless both had met,
         # merges nothing (past that, its half of the box may be merged and this half not);
         # its error, if it had one, is raised here, once its thread is done with the grid
-        sync[_k.SYNC_ABORT] = 1
+        _tc.abort(sync)
         claims.abandon()
         if far is not None:
             _join(far)
         raise
-    return total + int(sync[_k.SYNC_COUNT])
+    return total + int(sync[_tc.SYNC_COUNT])
 
 
 _SCRATCH = threading.local()
@@ -852,10 +868,15 @@ def warm_up(
             inc = np.full(grid.log_odds.shape, -0.0, np.float32)
             args = _kernel_args(grid, two, *_codes(rasterizer, rule), 0.3)
             _compose_part(_increment_args(args), inc, _NO_OBSERVED, grid.geometry)
-            sync = np.zeros(_k.SYNC_SIZE, np.int64)
+            sync = np.zeros(_tc.SYNC_SIZE, np.int64)
             end = _end_args(args, inc, two, grid.geometry)
-            sync[_k.SYNC_SPLIT] = 1
-            _k.meet(sync, 1, 1)  # the second core arrives, and does not wait
-            _k.merge_half(sync, 1, *end)
-            _k.finish_increments(sync, *end, 1)
+            sync[_tc.SYNC_SPLIT] = 1
+            _tc.meet(sync, 1, 1)  # the second core arrives, and does not wait
+            _tc.merge_half(sync, 1, *end)
+            _tc.finish_increments(sync, *end, 1)
+            _tc.reset_sums(sync, *end[:8], end[10], end[12], end[13], 1)
+            _tc.abort(sync)
+        _box(two, grid.geometry, 1)  # the composed merge's box; "auto" plans with it
+        if threads == "auto":
+            plan_threads(grid.geometry, two, rule, threads, merge)
     rasterize_beam(grid.geometry, (0.05, 0.05), 0.3, 0.1, [0.5, 0.5], 0.1, rasterizer)

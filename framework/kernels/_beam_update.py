@@ -28,7 +28,6 @@ import numpy as np
 from numba import njit
 
 from framework.kernels import _traverse
-from framework.kernels._sync import load_acquire, store_release
 from framework.kernels._traverse import (
     CHORD_EPS,
     MODE_ADD,
@@ -452,9 +451,11 @@ def beam_body(target, win, post, cum, memo, bits, masses, b, n, cx, cy, dx, dy, 
 def _make_batch_kernel(stamp, sums):
     """The batch kernel onto a grid (``sums`` False) or into summed increments (True): one
     body, two functions (``sums`` is a constant of each, and enters its cache key as
-    ``stamp`` does; numba prunes the branches on it), so the first carries no code for the
-    second: as a runtime flag that code cost it 3 %, and reading the grid's shape from
-    ``log_odds`` instead of ``observed`` 18 % (by what LLVM made of it; not understood)."""
+    ``stamp`` does). numba prunes the ``if sums`` branches; the walkers' ``mode ==
+    MODE_SUM`` arms stay in its code, for LLVM to fold (``mode`` is one of two other
+    constants there): the one-core kernel ran as fast as before this mode existed, where a
+    runtime flag cost it 3 %, and reading the grid's shape from ``log_odds`` instead of
+    ``observed`` 18 % (by what LLVM made of it; not understood)."""
 
     # error_model="numpy": no zero-division branch per division; every divisor is checked
     # non-zero before the call (resolution > 0, 1 - p with p clipped below 1, s >= 1e-4)
@@ -467,11 +468,12 @@ def _make_batch_kernel(stamp, sums):
         ``logit(clip(free_probability))``; ``fs``/``ks`` are scratch (:func:`_split_scratch`).
         A 3-D ``log_odds`` (height, width, 3) holds composed maps (``bayes`` only, see
         :func:`._traverse.compose_add`): the beams are composed into them, to be applied to
-        a grid by :func:`merge_composed`. The ``sums`` kernel (:data:`sum_beams_kernel`)
-        adds the beams' increments to the 2-D ``log_odds`` of summed increments instead
-        (``bayes`` only, ``MODE_SUM``, started at ``-0.0``; pass infinite clamps), to be added
-        to a grid by :func:`merge_increments`; its ``observed`` is not used (pass an empty
-        one). Returns -1 (nothing done) for sums with ``thesis``."""
+        a grid by :func:`._two_core.merge_composed`. The ``sums`` kernel
+        (:data:`sum_beams_kernel`) adds the beams' increments to the 2-D ``log_odds`` of
+        summed increments instead (``bayes`` only, ``MODE_SUM``, started at ``-0.0``; pass
+        infinite clamps), to be added to a grid by :func:`._two_core.merge_increments`; its
+        ``observed`` is not used (pass an empty one). Returns -1 (nothing done) for sums
+        with ``thesis``."""
         if stamp < 0:
             return -1
         if sums:
@@ -562,48 +564,6 @@ def _make_kernels(stamp):
 apply_beams_kernel, sum_beams_kernel, rasterize_one = _make_kernels(_TRAVERSE_STAMP)
 
 
-@njit(cache=True, nogil=True, _nrt=False)
-def merge_composed(log_odds, observed, cm, r0, r1, c0, c1):
-    """Apply the composed maps ``cm`` (height, width, 3) of rows ``r0:r1``, columns ``c0:c1``
-    to the grid (``L -> min(max(L + D, A), B)`` where a cell was updated, ``A > -inf``),
-    mark those cells observed, and reset their maps to the identity for the next batch."""
-    for iy in range(r0, r1):
-        for ix in range(c0, c1):
-            a = cm[iy, ix, 1]
-            if a != -np.inf:
-                x = log_odds[iy, ix] + cm[iy, ix, 0]
-                log_odds[iy, ix] = min(max(x, a), cm[iy, ix, 2])
-                observed[iy, ix] = True
-                cm[iy, ix, 0] = 0.0
-                cm[iy, ix, 1] = -np.inf
-                cm[iy, ix, 2] = np.inf
-
-
-UNTOUCHED_SUM = 0x80000000
-"""The bits of float32 ``-0.0``: a summed-increments cell no beam updated (``MODE_SUM``)."""
-
-
-@njit(cache=True, nogil=True, error_model="numpy")
-def merge_increments(lo, obs, inc, inc_bits, width, r0, r1, c0, c1, lmin, lmax):
-    """Add the second core's summed increments to the grid over rows ``r0:r1``, columns
-    ``c0:c1``, clamped once to ``[lmin, lmax]`` (float32), where it updated a cell (its sum
-    is no longer ``-0.0``: ``inc_bits``, the same memory as uint32, differs from
-    :data:`UNTOUCHED_SUM`; the other cells keep their bits, even outside the clamps); mark
-    those cells observed; ``inc`` is only read. Flat arrays (``observed`` as uint8), worked
-    through row views: indexing the whole arrays at a computed offset kept numba's
-    negative-index fix-up in the loops, which then did not vectorise (four times slower)."""
-    for iy in range(r0, r1):
-        a, b = iy * width + c0, iy * width + c1
-        row_lo, row_inc, row_bits, row_obs = lo[a:b], inc[a:b], inc_bits[a:b], obs[a:b]
-        for i in range(b - a):
-            t = row_bits[i] != UNTOUCHED_SUM
-            x = row_lo[i] + row_inc[i]
-            x = lmin if x < lmin else x
-            x = lmax if x > lmax else x
-            row_lo[i] = x if t else row_lo[i]
-            row_obs[i] |= np.uint8(t)
-
-
 SPLIT_SAMPLES = 1024
 """Beams :func:`split_by_cost` looks at in a larger batch (every ``n // 1024``-th)."""
 
@@ -638,128 +598,3 @@ def split_by_cost(window_start, n_bins, bin_width, res, fixed, per_cell, share):
             return b, acc, total
         acc += w
     return n, acc, total
-
-
-@njit(cache=True, nogil=True, fastmath=True)
-def reach_extent(origins, window_start, n_bins, bin_width, b0):
-    """``(x_min, x_max, y_min, y_max, reach)`` of beams ``b0:`` (at least one): their
-    origins' extent and their longest reach to a window's end (metres). The inputs are
-    finite (checked by ``BeamBatch``), so fastmath's min/max vectorise and are exact; the
-    reach may differ by an ulp (a fused multiply-add), which the box's cell of slack holds."""
-    x_min = x_max = origins[b0, 0]
-    y_min = y_max = origins[b0, 1]
-    reach = window_start[b0] + n_bins[b0] * bin_width
-    for b in range(b0 + 1, window_start.shape[0]):
-        x_min = min(x_min, origins[b, 0])
-        x_max = max(x_max, origins[b, 0])
-        y_min = min(y_min, origins[b, 1])
-        y_max = max(y_max, origins[b, 1])
-        reach = max(reach, window_start[b] + n_bins[b] * bin_width)
-    return x_min, x_max, y_min, y_max, reach
-
-
-@njit(cache=True, nogil=True, inline="always")
-def _box_cells(v, size):
-    """A box border in cells, clipped near the grid (a finite window's reach may still
-    overflow an int)."""
-    return min(max(v, -2.0), size + 2.0)
-
-
-@njit(cache=True, nogil=True)
-def merge_box(origins, window_start, n_bins, bin_width, b0, ox, oy, res, width, height,
-              exact_cells):  # fmt: skip
-    """Rows and columns ``(r0, r1, c0, c1)`` (half-open, clipped to the grid) that beams
-    ``b0:`` may write: their origins widened by their longest reach, and a cell of rounding.
-    Past ``exact_cells`` cells from the origin of the coordinates an ulp nears a cell, and
-    the kernels' cells (computed in cell coordinates) may lie outside a box computed in
-    metres: the whole grid."""
-    x_min, x_max, y_min, y_max, reach = reach_extent(origins, window_start, n_bins, bin_width,
-                                                     b0)  # fmt: skip
-    far = max(max(max(abs(x_min), abs(x_max)), max(abs(y_min), abs(y_max))),
-              max(abs(ox), abs(oy))) + reach  # fmt: skip
-    if far / res > exact_cells:
-        return 0, height, 0, width
-    lo_x = _box_cells((x_min - reach - ox) / res, width)
-    hi_x = _box_cells((x_max + reach - ox) / res, width)
-    lo_y = _box_cells((y_min - reach - oy) / res, height)
-    hi_y = _box_cells((y_max + reach - oy) / res, height)
-    c0, c1 = max(0, int(math.floor(lo_x)) - 1), min(width, int(math.floor(hi_x)) + 2)
-    r0, r1 = max(0, int(math.floor(lo_y)) - 1), min(height, int(math.floor(hi_y)) + 2)
-    return r0, max(r0, r1), c0, max(c0, c1)
-
-
-# The end of a balanced two-core batch (framework.beam_update), on an int64 ``sync`` array
-# the two threads share: per core (0 the caller, 1 the second core) whether it has arrived
-# (done with its beams), whether it has merged its half of the box, and the phase it has
-# reached (0 working, 1 arrived, 2 merged; written by that core only); then an abort flag
-# (either core failed or was interrupted: merge nothing more), and what the second core
-# publishes before it arrives: its count of cell updates and the split (the first beam it
-# claimed; final once it has claimed its last, read by both after they have met).
-SYNC_ARRIVED = 0
-SYNC_MERGED = 2
-SYNC_PHASE = 4
-SYNC_ABORT = 6
-SYNC_COUNT = 7
-SYNC_SPLIT = 8
-SYNC_SIZE = 9
-FINISH_DONE = 0
-FINISH_WAITING = 1
-"""Returned after ``max_spins`` reads of a flag: call again (the phase reached is kept)."""
-FINISH_ABORTED = 2
-
-
-@njit(cache=True, nogil=True, inline="always")
-def _wait_for(sync, i, max_spins):
-    """``FINISH_DONE`` once ``sync[i]`` is set, ``FINISH_ABORTED`` once the batch is (that
-    read first), ``FINISH_WAITING`` after ``max_spins`` reads."""
-    for _ in range(max_spins):
-        if load_acquire(sync, SYNC_ABORT) != 0:
-            return FINISH_ABORTED
-        if load_acquire(sync, i) != 0:
-            return FINISH_DONE
-    return FINISH_WAITING
-
-
-@njit(cache=True, nogil=True)
-def meet(sync, core, max_spins):
-    """Core ``core`` arrives (once), then waits for the other's arrival (:func:`_wait_for`)."""
-    if sync[SYNC_PHASE + core] == 0:
-        sync[SYNC_PHASE + core] = 1
-        store_release(sync, SYNC_ARRIVED + core, 1)
-    return _wait_for(sync, SYNC_ARRIVED + 1 - core, max_spins)
-
-
-@njit(cache=True, nogil=True)
-def merge_half(sync, core, origins, window_start, n_bins, bin_width, ox, oy, res, exact_cells,
-               lo, obs, inc, inc_bits, width, height, lmin, lmax):  # fmt: skip
-    """Core ``core``'s half (by rows: the first for core 0) of the merge of the beams from
-    the split on (``sync[SYNC_SPLIT]``; :func:`merge_box`, :func:`merge_increments`;
-    nothing if the second core claimed none), once both cores have met; then marks it
-    merged."""
-    split = sync[SYNC_SPLIT]
-    if split < origins.shape[0]:
-        r0, r1, c0, c1 = merge_box(origins, window_start, n_bins, bin_width, split, ox, oy, res,
-                                   width, height, exact_cells)  # fmt: skip
-        mid = (r0 + r1) // 2
-        a, b = (r0, mid) if core == 0 else (mid, r1)
-        merge_increments(lo, obs, inc, inc_bits, width, a, b, c0, c1, lmin, lmax)
-    sync[SYNC_PHASE + core] = 2
-    store_release(sync, SYNC_MERGED + core, 1)
-
-
-@njit(cache=True, nogil=True)
-def finish_increments(sync, origins, window_start, n_bins, bin_width, ox, oy, res,
-                      exact_cells, lo, obs, inc, inc_bits, width, height, lmin, lmax,
-                      max_spins):  # fmt: skip
-    """The caller's (core 0) whole end of a balanced batch in one call, the GIL released
-    throughout: arrive, meet the second core, merge the first half, wait for the second
-    half. Resumable: after ``FINISH_WAITING`` a later call carries on from the phase
-    reached. ``FINISH_ABORTED``: the second core failed before both had met (nothing of
-    its part is merged) or while this one waited for its half."""
-    if sync[SYNC_PHASE] < 2:
-        st = meet(sync, 0, max_spins)
-        if st != FINISH_DONE:
-            return st
-        merge_half(sync, 0, origins, window_start, n_bins, bin_width, ox, oy, res, exact_cells,
-                   lo, obs, inc, inc_bits, width, height, lmin, lmax)  # fmt: skip
-    return _wait_for(sync, SYNC_MERGED + 1, max_spins)

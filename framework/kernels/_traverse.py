@@ -72,7 +72,7 @@ def compose_add(cm, f, value, lmin, lmax):
     composition with a clamped addition: ``clamp(min(max(L + D, A), B) + v) = min(max(L + D
     + v, max(A + v, lmin)), min(max(B + v, lmin), lmax))``, as ``max`` distributes over
     ``min``. So a batch applied to these maps and then to the grid
-    (:func:`framework.kernels._beam_update.merge_composed`) gives every cell the clamps the
+    (:func:`framework.kernels._two_core.merge_composed`) gives every cell the clamps the
     one-core pass gives it, in the same order, only the sums rounded in another order."""
     i = 3 * f
     cm[i] = cm[i] + value

@@ -282,12 +282,12 @@ def test_warm_up_prepares_the_second_cores_kernels():
 
     code = (
         "import framework.beam_update as bu\n"
-        "from framework.kernels import _beam_update as k\n"
+        "from framework.kernels import _beam_update as k, _two_core as tc\n"
         "composed = lambda: any(s[0].ndim == 3 for s in k.apply_beams_kernel.signatures)\n"
         "bu.warm_up('center_point', 'bayes')\n"
-        "assert not composed() and not k.merge_composed.signatures\n"
+        "assert not composed() and not tc.merge_composed.signatures\n"
         "bu.warm_up('center_point', 'bayes', threads='auto')\n"
-        "assert composed() and k.merge_composed.signatures\n"
+        "assert composed() and tc.merge_composed.signatures\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
 

@@ -18,7 +18,7 @@ import pytest
 import framework.beam_update as bu
 from framework.beam_update import RASTERIZERS, apply_beams, plan_threads
 from framework.grid import GridGeometry, OccupancyGrid
-from framework.kernels import _beam_update as _k
+from framework.kernels import _two_core as _tc
 from tests.kernels import test_two_core as two_core
 from tests.kernels.test_two_core import (
     GEOMETRIES,
@@ -164,10 +164,13 @@ def test_every_split_gives_the_one_core_grid_from_a_private_grid_left_dirty(rast
     for split in range(1, len(batch) + 1):
         # what a batch leaves in the private grid (or an interrupted one): the second core
         # starts from -0.0 whatever it holds
-        bu._increment_grids(geometry.shape)[...] = 1.5 if split % 2 else -0.0
+        sums = bu._increment_grids(geometry.shape)
+        sums.inc[...], sums.clean = 1.5, False
         two = grid.copy()
         n_two = balanced(two, batch, FixedSplit(len(batch), split), rasterizer)
         assert_same_updates(one, two, n_one, n_two)
+        bu._pool().submit(int).result()  # the second core's task has ended
+        assert sums.clean and untouched(sums.inc)  # it reset what it wrote
 
 
 @pytest.mark.parametrize("min_beams", [1, 3, 8])
@@ -227,8 +230,9 @@ def test_a_batch_the_first_core_finishes_alone_is_exactly_one_cores(monkeypatch)
     n_one = apply_beams(one, batch, threads=1)
     gate = threading.Event()
     busy = bu._pool().submit(gate.wait, 30)
-    left = bu._increment_grids(geometry.shape)
-    left[...] = 1.5  # what an earlier batch left there
+    sums = bu._increment_grids(geometry.shape)
+    left = sums.inc
+    left[...], sums.clean = 1.5, False  # what an interrupted batch left there
     two = grid.copy()
     n_two = apply_beams(two, batch, threads=2, merge="increments")
     gate.set()
@@ -238,6 +242,11 @@ def test_a_batch_the_first_core_finishes_alone_is_exactly_one_cores(monkeypatch)
     np.testing.assert_array_equal(two.observed, one.observed)
     assert n_two == n_one
     assert (left == 1.5).all()  # the second core did not even reset its private grid
+
+
+def untouched(inc: np.ndarray) -> bool:
+    """Whether every summed-increments cell holds -0.0, the mark of no update."""
+    return bool((inc.view(np.uint32) == _tc.UNTOUCHED_SUM).all())
 
 
 def test_the_merge_adds_and_clamps_touched_cells_and_leaves_the_rest_bit_for_bit():
@@ -264,9 +273,9 @@ def test_the_merge_adds_and_clamps_touched_cells_and_leaves_the_rest_bit_for_bit
     expect_obs |= hit
     inc0 = inc.copy()
     flat_inc = inc.reshape(-1)
-    _k.merge_increments(lo.reshape(-1), obs.reshape(-1).view(np.uint8), flat_inc,
+    _tc.merge_increments(lo.reshape(-1), obs.reshape(-1).view(np.uint8), flat_inc,
                         flat_inc.view(np.uint32), shape[1], *box, lmin, lmax)  # fmt: skip
-    assert _k.merge_increments.signatures
+    assert _tc.merge_increments.signatures
     np.testing.assert_array_equal(lo, expect_lo)  # untouched cells: the same bits
     np.testing.assert_array_equal(obs, expect_obs)
     np.testing.assert_array_equal(inc.view(np.uint32), inc0.view(np.uint32))  # only read
@@ -483,8 +492,9 @@ def test_warm_up_prepares_the_increments_merge():
 
     code = (
         "import framework.beam_update as bu\n"
-        "from framework.kernels import _beam_update as k\n"
-        "ends = (k.sum_beams_kernel, k.meet, k.merge_half, k.finish_increments)\n"
+        "from framework.kernels import _beam_update as k, _two_core as tc\n"
+        "ends = (k.sum_beams_kernel, tc.meet, tc.merge_half, tc.finish_increments,\n"
+        "        tc.reset_sums, tc.abort)\n"
         "bu.warm_up('center_point', 'bayes', threads=2)\n"
         "assert not any(f.signatures for f in ends)\n"
         "bu.warm_up('center_point', 'bayes', threads=2, merge='increments')\n"
