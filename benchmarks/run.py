@@ -68,6 +68,8 @@ def _rates(row: dict) -> str:
         parts.append(f"ratio {row['ratio']:.2f}")
     if isinstance(row.get("machine_ceiling_ratio"), int | float):  # two-core rows
         parts.append(f"ceiling {row['machine_ceiling_ratio']:.2f}")
+    if isinstance(row.get("fraction_of_ceiling"), int | float):
+        parts.append(f"of ceiling {row['fraction_of_ceiling']:.2f}")
     return "  ".join(parts) or "-"
 
 
