@@ -623,10 +623,14 @@ and to sleep :data:`FINISH_SLEEP_S` between calls while a wait drags on."""
 FINISH_SLEEP_S = 50e-6
 
 
-def _wait_loop(call: Callable[[], int], far: Future | None = None) -> bool:
+def _wait_loop(
+    call: Callable[[], int], far: Future | None = None, timeout_s: float = math.inf
+) -> bool:
     """Call an end-of-batch kernel until it is done (True) or the batch aborted (False).
     ``far``: the second core's task, which when it has ended while this waits has failed
-    (or just finished, which one more call tells)."""
+    (or just finished, which one more call tells). ``timeout_s``: give up (False) after
+    that long, for a wait that has no reason to be long."""
+    deadline = time.monotonic() + timeout_s
     while True:
         st = call()
         if st == _tc.FINISH_DONE:
@@ -635,6 +639,8 @@ def _wait_loop(call: Callable[[], int], far: Future | None = None) -> bool:
             return False
         if far is not None and far.done():
             return call() == _tc.FINISH_DONE
+        if time.monotonic() > deadline:
+            return False
         time.sleep(FINISH_SLEEP_S)
 
 
@@ -678,9 +684,12 @@ def _second_core_balanced(
         _tc.abort(sync)
         claims.abandon()
         raise
-    # the caller may have returned by now: only this thread's private grid is left to touch
-    reset = end[:8] + (end[10], end[12], end[13])  # the box's arguments, inc, width, height
-    sums.clean = _wait_loop(lambda: _tc.reset_sums(sync, *reset, FINISH_SPINS))
+    # the caller may have returned by now: only the private grid and the sync array are left
+    # to touch. Bounded: the caller merges its half at once, unless a second interrupt
+    # kept it from marking the batch aborted (then the sums stay unclean, filled next time)
+    inc_flat, width = end[10], end[12]
+    sums.clean = _wait_loop(lambda: _tc.reset_sums(sync, inc_flat, width, FINISH_SPINS),
+                            timeout_s=FIRST_CLAIM_WAIT_S)  # fmt: skip
     return total
 
 
@@ -726,7 +735,7 @@ def _apply_two_cores_balanced(
             raise RuntimeError("the second core stopped without an error")  # pragma: no cover
     except BaseException:
         # failed or interrupted: the second core stops claiming and, unless both had met,
-        # merges nothing (past that, its half of the box may be merged and this half not);
+        # merges nothing (past that, either half of the box may be merged and not the other);
         # its error, if it had one, is raised here, once its thread is done with the grid
         _tc.abort(sync)
         claims.abandon()
@@ -874,7 +883,7 @@ def warm_up(
             _tc.meet(sync, 1, 1)  # the second core arrives, and does not wait
             _tc.merge_half(sync, 1, *end)
             _tc.finish_increments(sync, *end, 1)
-            _tc.reset_sums(sync, *end[:8], end[10], end[12], end[13], 1)
+            _tc.reset_sums(sync, end[10], end[12], 1)
             _tc.abort(sync)
         _box(two, grid.geometry, 1)  # the composed merge's box; "auto" plans with it
         if threads == "auto":

@@ -6,7 +6,9 @@ Merges: composed clamp maps (:func:`merge_composed`) or summed increments
 have written (:func:`merge_box`).
 
 The end of a balanced batch has each core announce that it is done and wait for the other
-without returning to Python (:func:`meet`, :func:`merge_half`, :func:`finish_increments`):
+without returning to Python (:func:`meet`, :func:`merge_half`, :func:`finish_increments`;
+then the second core resets its sums, :func:`reset_sums`, or either marks the batch
+aborted, :func:`abort`):
 there, every hand-over of the GIL between the two threads cost a thread wake-up (30-50 us
 on the benchmark machine), three or four of them per batch. A plain array load in a
 waiting loop may be hoisted out of it by the compiler, so the flags are read with an
@@ -163,7 +165,11 @@ SYNC_PHASE = 4
 SYNC_ABORT = 6
 SYNC_COUNT = 7
 SYNC_SPLIT = 8
-SYNC_SIZE = 9
+SYNC_BOX = 9
+"""The second core's merge box (r0, r1, c0, c1), recorded by it before it marks its half
+merged: the reset after the merge (:func:`reset_sums`) must not read the caller's beams,
+which the caller may reuse once the call has returned."""
+SYNC_SIZE = 13
 FINISH_DONE = 0
 FINISH_WAITING = 1
 """Returned after ``max_spins`` reads of a flag: call again (the phase reached is kept)."""
@@ -206,12 +212,18 @@ def merge_half(sync, core, origins, window_start, n_bins, bin_width, ox, oy, res
     nothing if the second core claimed none), once both cores have met; then marks it
     merged."""
     split = sync[SYNC_SPLIT]
+    r0 = r1 = c0 = c1 = 0
     if split < origins.shape[0]:
         r0, r1, c0, c1 = merge_box(origins, window_start, n_bins, bin_width, split, ox, oy, res,
                                    width, height, exact_cells)  # fmt: skip
         mid = (r0 + r1) // 2
         a, b = (r0, mid) if core == 0 else (mid, r1)
         merge_increments(lo, obs, inc, inc_bits, width, a, b, c0, c1, lmin, lmax)
+    if core == 1:
+        sync[SYNC_BOX] = r0
+        sync[SYNC_BOX + 1] = r1
+        sync[SYNC_BOX + 2] = c0
+        sync[SYNC_BOX + 3] = c1
     sync[SYNC_PHASE + core] = 2
     store_release(sync, SYNC_MERGED + core, 1)
 
@@ -235,20 +247,21 @@ def finish_increments(sync, origins, window_start, n_bins, bin_width, ox, oy, re
 
 
 @njit(cache=True, nogil=True)
-def reset_sums(sync, origins, window_start, n_bins, bin_width, ox, oy, res, exact_cells, inc,
-               width, height, max_spins):  # fmt: skip
+def reset_sums(sync, inc, width, max_spins):
     """The second core's last act in a merged batch: once the caller has merged its half
-    (it reads the sums of those rows), set the sums of the whole merge box back to ``-0.0``
-    (``inc`` flat), on this core, which writes them next. ``FINISH_WAITING`` as
-    :func:`finish_increments`; ``FINISH_ABORTED``: the caller was interrupted before its
-    half was merged, nothing reset."""
-    st = _wait_for(sync, SYNC_MERGED, max_spins)
-    if st != FINISH_DONE:
-        return st
-    split = sync[SYNC_SPLIT]
-    if split < origins.shape[0]:
-        r0, r1, c0, c1 = merge_box(origins, window_start, n_bins, bin_width, split, ox, oy, res,
-                                   width, height, exact_cells)  # fmt: skip
-        for iy in range(r0, r1):
-            inc[iy * width + c0 : iy * width + c1] = -0.0
-    return FINISH_DONE
+    (it reads the sums of those rows), set the sums of the merge box (``sync[SYNC_BOX:]``,
+    recorded by :func:`merge_half`) back to ``-0.0`` (``inc`` flat), on this core, which
+    writes them next. Touches nothing of the caller's: the call may have returned.
+    ``FINISH_WAITING`` as :func:`finish_increments`; ``FINISH_ABORTED``: the caller failed
+    or was interrupted before its half was merged, nothing reset (the caller's merged flag
+    is read before the abort flag)."""
+    for _ in range(max_spins):
+        if load_acquire(sync, SYNC_MERGED) != 0:
+            r0, r1 = sync[SYNC_BOX], sync[SYNC_BOX + 1]
+            c0, c1 = sync[SYNC_BOX + 2], sync[SYNC_BOX + 3]
+            for iy in range(r0, r1):
+                inc[iy * width + c0 : iy * width + c1] = -0.0
+            return FINISH_DONE
+        if load_acquire(sync, SYNC_ABORT) != 0:
+            return FINISH_ABORTED
+    return FINISH_WAITING

@@ -310,8 +310,8 @@ def test_a_finite_but_huge_window_start_runs_on_two_cores(merge):
 def test_coordinates_near_float_precision_leave_no_private_cell_behind(merge):
     # 600 beams from x = 3.9e15 m (an ulp there is half a metre, five cells): the merge box
     # must cover every cell the second core wrote, or its update is lost (increments: the
-    # observed marks and count differ from one core's) or a stale map reaches a later
-    # batch (composed)
+    # observed marks and count differ from one core's) or a stale private map or sum
+    # reaches a later batch
     from tests.kernels.test_two_core_increments import FixedSplit
 
     geometry = GridGeometry(0.1, 60, 45)
@@ -327,8 +327,8 @@ def test_coordinates_near_float_precision_leave_no_private_cell_behind(merge):
         n2 = bu._apply_two_cores_balanced(_args(two, far), far, geometry, FixedSplit(k, 1))
         assert n1 == n2 and one.observed.any()
         np.testing.assert_array_equal(one.observed, two.observed)
-        return  # the second core sets its private sums to -0.0 before each batch
-    bu._apply_two_cores(_args(two, far), far, geometry, bu.ThreadPlan(2, 1, (0, 0), None))
+    else:
+        bu._apply_two_cores(_args(two, far), far, geometry, bu.ThreadPlan(2, 1, (0, 0), None))
     later = scans(geometry, 2, seed=5)  # on a grid whose clamps never bind
     fresh = OccupancyGrid(geometry, clamp_min=1e-12, clamp_max=1 - 1e-12)
     one, again, n1, n2 = run_both(later, fresh, "center_point", merge=merge)

@@ -170,7 +170,8 @@ def test_every_split_gives_the_one_core_grid_from_a_private_grid_left_dirty(rast
         n_two = balanced(two, batch, FixedSplit(len(batch), split), rasterizer)
         assert_same_updates(one, two, n_one, n_two)
         bu._pool().submit(int).result()  # the second core's task has ended
-        assert sums.clean and untouched(sums.inc)  # it reset what it wrote
+        if split < len(batch):  # (else the batch may close before the second core starts)
+            assert sums.clean and untouched(sums.inc)  # it reset what it wrote
 
 
 @pytest.mark.parametrize("min_beams", [1, 3, 8])
@@ -218,6 +219,33 @@ def test_a_small_batch_is_the_first_cores_and_repeats_to_the_bit():
         apply_beams(two, small, threads=2, merge="increments")
         np.testing.assert_array_equal(two.log_odds, one.log_odds)
         np.testing.assert_array_equal(two.observed, one.observed)
+
+
+def test_the_reset_after_a_batch_reads_nothing_the_caller_may_reuse(monkeypatch):
+    # the second core resets its sums after the call has returned; the caller may by then
+    # have refilled the batch's buffers (BeamBatch keeps contiguous arrays as they are), so
+    # the box it resets must be the one it merged, not one computed from the beams again
+    geometry = GridGeometry(0.1, 31, 23)
+    batch = unclamped_batch(7, 30, geometry, False)
+    gate, real = threading.Event(), bu._tc
+
+    class GatedReset:
+        def __getattr__(self, name):
+            return getattr(real, name)
+
+        def reset_sums(self, *a):
+            assert gate.wait(30)
+            return real.reset_sums(*a)
+
+    monkeypatch.setattr(bu, "_tc", GatedReset())
+    sums = bu._increment_grids(geometry.shape)
+    balanced(moderate_grid(geometry, 1), batch, FixedSplit(len(batch), 10))
+    assert not sums.clean  # the reset has not run: the call returned before it
+    batch.origins_m[:] = -50.0  # the caller's next scan, far outside the grid
+    batch.window_start_m[:] = 0.0
+    gate.set()
+    bu._pool().submit(int).result()  # the second core's task has ended
+    assert sums.clean and untouched(sums.inc)
 
 
 def test_a_batch_the_first_core_finishes_alone_is_exactly_one_cores(monkeypatch):
