@@ -256,8 +256,14 @@ def test_a_batch_the_first_core_finishes_alone_is_exactly_one_cores(monkeypatch)
     grid = start_grid(geometry, 2, 0.005)
     one = grid.copy()
     n_one = apply_beams(one, batch, threads=1)
-    gate = threading.Event()
-    busy = bu._pool().submit(gate.wait, 30)
+    gate, holding = threading.Event(), threading.Event()
+
+    def hold() -> None:
+        holding.set()
+        gate.wait(30)
+
+    busy = bu._pool().submit(hold)
+    assert holding.wait(30)  # earlier batches' tasks (a reset, say) have ended
     sums = bu._increment_grids(geometry.shape)
     left = sums.inc
     left[...], sums.clean = 1.5, False  # what an interrupted batch left there
