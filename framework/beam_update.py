@@ -621,6 +621,10 @@ FINISH_SPINS = 200_000
 Python gets control back: to check for the second core's task having failed, for Ctrl-C,
 and to sleep :data:`FINISH_SLEEP_S` between calls while a wait drags on."""
 FINISH_SLEEP_S = 50e-6
+RESET_WAIT_S = 10.0
+"""How long the second core waits, after its half of the merge, for the caller's half
+before it resets its sums (the caller merges at once: only an interrupt that kept it from
+marking the batch aborted makes this wait end; the sums are then refilled next time)."""
 
 
 def _wait_loop(
@@ -677,6 +681,8 @@ def _second_core_balanced(
             total += _compose_part(_beam_slice(sum_args, *part), inc, _NO_OBSERVED, g)
         # published by meet's release store; the split is final once this core's claims are
         sync[_tc.SYNC_COUNT], sync[_tc.SYNC_SPLIT] = total, claims.hi
+        # not bounded: the caller's last claim may take long; only a second interrupt before
+        # the caller marks the batch aborted (microseconds) could leave this waiting
         if not _wait_loop(meet):
             return total  # the caller failed or was interrupted: nothing merged
         _merge_second_half(sync, end)
@@ -689,7 +695,7 @@ def _second_core_balanced(
     # kept it from marking the batch aborted (then the sums stay unclean, filled next time)
     inc_flat, width = end[10], end[12]
     sums.clean = _wait_loop(lambda: _tc.reset_sums(sync, inc_flat, width, FINISH_SPINS),
-                            timeout_s=FIRST_CLAIM_WAIT_S)  # fmt: skip
+                            timeout_s=RESET_WAIT_S)  # fmt: skip
     return total
 
 

@@ -158,7 +158,8 @@ def merge_box(origins, window_start, n_bins, bin_width, b0, ox, oy, res, width, 
 # (either core failed or was interrupted: a core that has not met the other yet merges
 # nothing, one past that merges its half and stops), and what the second core
 # publishes before it arrives: its count of cell updates and the split (the first beam it
-# claimed; final once it has claimed its last, read by both after they have met).
+# claimed; final once it has claimed its last, read by both after they have met); last the
+# merge box, which it records for its reset after the batch.
 SYNC_ARRIVED = 0
 SYNC_MERGED = 2
 SYNC_PHASE = 4
@@ -210,7 +211,7 @@ def merge_half(sync, core, origins, window_start, n_bins, bin_width, ox, oy, res
     """Core ``core``'s half (by rows: the first for core 0) of the merge of the beams from
     the split on (``sync[SYNC_SPLIT]``; :func:`merge_box`, :func:`merge_increments`;
     nothing if the second core claimed none), once both cores have met; then marks it
-    merged."""
+    merged. Core 1 first records the box in ``sync[SYNC_BOX:]`` for :func:`reset_sums`."""
     split = sync[SYNC_SPLIT]
     r0 = r1 = c0 = c1 = 0
     if split < origins.shape[0]:

@@ -167,11 +167,14 @@ def test_every_split_gives_the_one_core_grid_from_a_private_grid_left_dirty(rast
         sums = bu._increment_grids(geometry.shape)
         sums.inc[...], sums.clean = 1.5, False
         two = grid.copy()
-        n_two = balanced(two, batch, FixedSplit(len(batch), split), rasterizer)
+        claims = FixedSplit(len(batch), split)
+        n_two = balanced(two, batch, claims, rasterizer)
         assert_same_updates(one, two, n_one, n_two)
         bu._pool().submit(int).result()  # the second core's task has ended
-        if split < len(batch):  # (else the batch may close before the second core starts)
-            assert sums.clean and untouched(sums.inc)  # it reset what it wrote
+        if claims.started:  # it reset what it wrote
+            assert sums.clean and untouched(sums.inc)
+        else:  # the batch closed before it started (split == n only): it touched nothing
+            assert split == len(batch) and not sums.clean and (sums.inc == 1.5).all()
 
 
 @pytest.mark.parametrize("min_beams", [1, 3, 8])
