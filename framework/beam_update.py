@@ -278,11 +278,6 @@ def _kernel_args(
     )
 
 
-def _increment_args(args: tuple) -> tuple:
-    """The kernel arguments for summing a part's increments: the clamps at infinity."""
-    return args[:_LMIN_ARG] + (-math.inf, math.inf) + args[_LMIN_ARG + 2 :]
-
-
 THREADS = (1, 2, "auto")
 MERGES = ("composed", "increments")
 Merge = Literal["composed", "increments"]
@@ -452,8 +447,8 @@ _BEAM_ARGS = frozenset(range(2, 7))  # origins, angles, window starts, masses, n
 
 
 def _compose_part(args: tuple, cm: np.ndarray, cobs: np.ndarray, g: GridGeometry) -> int:
-    """The second core's part into private arrays: composed maps, or (``args`` with the
-    clamps at infinity and ``cobs`` :data:`_NO_OBSERVED`) summed increments."""
+    """The second core's part into private arrays: composed maps, or (``cobs``
+    :data:`_NO_OBSERVED`) summed increments, unclamped."""
     fs, ks = _scratch(args[5].shape[1], args[10] / g.resolution_m, g.width, g.height)
     kernel = _k.sum_beams_kernel if cobs is _NO_OBSERVED else _k.apply_beams_kernel
     return int(kernel(cm, cobs, *args[2:], fs, ks))
@@ -674,11 +669,10 @@ def _second_core_balanced(
         if not sums.clean:
             inc.fill(-0.0)
         sums.clean = False  # until reset after a merged batch
-        sum_args = _increment_args(args)
         end = _end_args(args, inc, beams, g)  # before the beams: little Python after them
         meet = lambda: _tc.meet(sync, 1, FINISH_SPINS)  # noqa: E731
         while (part := claims.back()) is not None:
-            total += _compose_part(_beam_slice(sum_args, *part), inc, _NO_OBSERVED, g)
+            total += _compose_part(_beam_slice(args, *part), inc, _NO_OBSERVED, g)
         # published by meet's release store; the split is final once this core's claims are
         sync[_tc.SYNC_COUNT], sync[_tc.SYNC_SPLIT] = total, claims.hi
         # not bounded: the caller's last claim may take long; only a second interrupt before
@@ -882,7 +876,7 @@ def warm_up(
         if merge == "increments":  # a batch this small stays on one core: its end by hand
             inc = np.full(grid.log_odds.shape, -0.0, np.float32)
             args = _kernel_args(grid, two, *_codes(rasterizer, rule), 0.3)
-            _compose_part(_increment_args(args), inc, _NO_OBSERVED, grid.geometry)
+            _compose_part(args, inc, _NO_OBSERVED, grid.geometry)
             sync = np.zeros(_tc.SYNC_SIZE, np.int64)
             end = _end_args(args, inc, two, grid.geometry)
             sync[_tc.SYNC_SPLIT] = 1

@@ -470,9 +470,10 @@ def _make_batch_kernel(stamp, sums):
         :func:`._traverse.compose_add`): the beams are composed into them, to be applied to
         a grid by :func:`._two_core.merge_composed`. The ``sums`` kernel
         (:data:`sum_beams_kernel`) adds the beams' increments to the 2-D ``log_odds`` of
-        summed increments instead (``bayes`` only, ``MODE_SUM``, started at ``-0.0``; pass
-        infinite clamps), to be added to a grid by :func:`._two_core.merge_increments`; its
-        ``observed`` is not used (pass an empty one). Returns -1 (nothing done) for sums
+        summed increments instead (``bayes`` only, ``MODE_SUM``, started at ``-0.0``;
+        unclamped: ``lmin``/``lmax`` are not used), to be added to a grid by
+        :func:`._two_core.merge_increments`; its ``observed`` is not used (pass an empty
+        one). Returns -1 (nothing done) for sums
         with ``thesis``."""
         if stamp < 0:
             return -1
