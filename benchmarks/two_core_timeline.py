@@ -9,9 +9,11 @@ alternate, repetition by repetition, each on a newly allocated grid:
 - the pair: two one-core runs at once on two threads, each on its own grid.
 
 It prints their medians, the two-core ratio and the pair's (the machine's ceiling). Then,
-from a second set of two-core runs with the kernel entry points wrapped, it prints the
-median time from the call to each core's first kernel, to each core's last beam, and to the
-caller's return. The README's two-core figures at quiet times come from this script: this
+from a second set of two-core runs with each core's claim loop wrapped (its claims and the
+end of the batch, one call with the GIL released), it prints the median time from the call
+to the start of each core's loop, to its end (the second core's once both cores have met;
+the caller's once both halves are merged), to the end of the second core's half of the
+merge, and to the caller's return. The README's two-core figures at quiet times come from this script: this
 machine's two cores change speed within minutes, so run it a few times.
 """
 
@@ -85,32 +87,34 @@ class _Timed:
 
 
 def timeline(batch: bu.BeamBatch, reps: int) -> dict[str, float]:
-    """Median milliseconds from the call to each core's first and last kernel, the caller's
-    end-of-batch kernel and the return."""
+    """Median milliseconds from the call to the start and end of each core's claim loop, the
+    end of the second core's half of the merge and the return."""
     log: list = []
     k, tc = bu._k, bu._tc
     rows = []
     try:
-        bu._k = _Timed(k, ("apply_beams_kernel", "sum_beams_kernel"), log)
-        bu._tc = _Timed(tc, ("finish_increments", "merge_half"), log)
+        bu._k = _Timed(k, ("grid_claim_loop", "sums_claim_loop"), log)
+        bu._tc = _Timed(tc, ("merge_half",), log)
         for _ in range(reps):
             log.clear()
             grid = OccupancyGrid(GEOMETRY)
             t0 = time.perf_counter()
             bu.apply_beams(grid, batch, threads=2, merge="increments", **KW)
             t1 = time.perf_counter()
-            mine = [e for e in log if e[0] == "apply_beams_kernel" and e[1]]
-            theirs = [e for e in log if e[0] == "sum_beams_kernel" and not e[1]]
-            if not theirs:
+            mine = [e for e in log if e[0] == "grid_claim_loop" and e[1]]
+            theirs = [e for e in log if e[0] == "sums_claim_loop" and not e[1]]
+            merged = [e for e in log if e[0] == "merge_half" and not e[1]]
+            if not theirs or not merged:
                 continue  # the batch closed before the second core started
             rows.append([
                 min(e[2] for e in mine) - t0, min(e[2] for e in theirs) - t0,
-                max(e[3] for e in mine) - t0, max(e[3] for e in theirs) - t0, t1 - t0,
+                max(e[3] for e in theirs) - t0, merged[0][3] - t0, max(e[3] for e in mine) - t0,
+                t1 - t0,
             ])  # fmt: skip
     finally:
         bu._k, bu._tc = k, tc
-    names = ("caller's first kernel", "second core's first kernel", "caller's last beam",
-             "second core's last beam", "return")  # fmt: skip
+    names = ("caller's loop starts", "second core's loop starts", "second core's loop ends",
+             "second core's half merged", "caller's loop ends", "return")  # fmt: skip
     med = np.median(np.array(rows), axis=0) * 1e3
     return dict(zip(names, (float(v) for v in med), strict=True))
 

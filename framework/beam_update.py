@@ -435,8 +435,8 @@ def _increment_grids(shape: tuple[int, int]) -> _PrivateSums:
 
 
 _NO_OBSERVED = np.zeros(0, np.bool_)
-"""The ``observed`` of a kernel call into summed increments (``sum_beams_kernel``, which
-:func:`_compose_part` calls for it): never written."""
+"""The ``observed`` of a kernel call into summed increments (the second core's
+:data:`_k.sums_claim_loop`): never written."""
 
 
 def _beam_slice(args: tuple, b0: int, b1: int) -> tuple:
@@ -447,11 +447,10 @@ _BEAM_ARGS = frozenset(range(2, 7))  # origins, angles, window starts, masses, n
 
 
 def _compose_part(args: tuple, cm: np.ndarray, cobs: np.ndarray, g: GridGeometry) -> int:
-    """The second core's part into private arrays: composed maps, or (``cobs``
-    :data:`_NO_OBSERVED`) summed increments, unclamped."""
+    """The second core's part of a composed batch into its composed maps ``cm`` (``cobs``
+    a scratch ``observed``)."""
     fs, ks = _scratch(args[5].shape[1], args[10] / g.resolution_m, g.width, g.height)
-    kernel = _k.sum_beams_kernel if cobs is _NO_OBSERVED else _k.apply_beams_kernel
-    return int(kernel(cm, cobs, *args[2:], fs, ks))
+    return int(_k.apply_beams_kernel(cm, cobs, *args[2:], fs, ks))
 
 
 _LMIN_ARG = 14  # the kernel's log-odds clamps (lmin, lmax) are arguments 14 and 15
@@ -540,81 +539,76 @@ def _apply_two_cores(args: tuple, beams: BeamBatch, g: GridGeometry, plan: Threa
 
 
 FIRST_CLAIM_WAIT_S = 10.0
-"""How long the second core waits for the caller's first claim before it claims nothing."""
+"""How long the second core waits for a claim (the caller's first, or its turn) before it
+claims nothing more."""
 CLAIM_MIN_BEAMS = 256
 """The smallest share of a batch a core claims at a time (:class:`_Claims`): a kernel call
 costs a few microseconds, 256 beams about 60."""
 
 
 class _Claims:
-    """The unclaimed beams ``lo:hi`` of a balanced two-core batch: this thread claims from
-    the front, the second core from the back, a quarter of what is left at a time (at least
-    :data:`CLAIM_MIN_BEAMS`), until the two meet at ``lo == hi``: the split. The first claim
-    is this thread's (the second core waits for it), so a batch of up to
+    """The unclaimed beams ``lo:hi`` of a balanced two-core batch, in the batch's ``sync``
+    array (:func:`framework.kernels._two_core.claim`: lock-free, in numba): this thread
+    claims from the front, the second core from the back, a quarter of what is left at a
+    time (at least :data:`CLAIM_MIN_BEAMS`), until the two meet at ``lo == hi``: the split.
+    The first claim is this thread's (the second core waits for it), so a batch of up to
     :data:`CLAIM_MIN_BEAMS` beams is one core's. ``started`` once the second core has
     checked in; ``closed`` when this thread found every beam claimed before it did, or gave
-    up (the second core then claims nothing and touches nothing)."""
+    up (the second core then claims nothing and touches nothing). ``split`` (a split fixed
+    in advance) and ``turns`` (the cores claim in turn, this thread first) make the split
+    the same on every run, for tests."""
 
-    def __init__(self, n: int, min_beams: int = CLAIM_MIN_BEAMS) -> None:
-        self.lo, self.hi, self.min_beams = 0, n, max(1, min_beams)
-        self.started = self.closed = False
-        self._lock = threading.Lock()
-        self._first = threading.Event()  # this thread has made its first claim (or gave up)
+    def __init__(
+        self, n: int, min_beams: int = CLAIM_MIN_BEAMS, *, split: int = -1, turns: bool = False
+    ) -> None:
+        self.sync = _tc.new_sync(n, min_beams, split, turns)
 
-    def _size(self) -> int:
-        return min(self.hi - self.lo, max(self.min_beams, (self.hi - self.lo) // 4))
+    @property
+    def lo(self) -> int:
+        return int(_tc.unpack_claims(int(self.sync[_tc.SYNC_CLAIMS]))[0])
 
-    def front(self) -> tuple[int, int] | None:
-        with self._lock:
-            self._first.set()
-            if self.lo >= self.hi:
-                return None
-            b0 = self.lo
-            self.lo += self._size()
-            return b0, self.lo
+    @property
+    def hi(self) -> int:
+        return int(_tc.unpack_claims(int(self.sync[_tc.SYNC_CLAIMS]))[1])
 
-    def back(self) -> tuple[int, int] | None:
-        # bounded: should the caller never claim nor abandon (a second interrupt in its error
-        # handling), the second core claims nothing; the caller then claims every beam
-        if not self._first.wait(FIRST_CLAIM_WAIT_S):
-            return None
-        with self._lock:
-            if self.lo >= self.hi:
-                return None
-            b1 = self.hi
-            self.hi -= self._size()
-            return self.hi, b1
+    @property
+    def started(self) -> bool:
+        return int(self.sync[_tc.SYNC_STATE]) == _tc.STATE_STARTED
+
+    @property
+    def closed(self) -> bool:
+        return int(self.sync[_tc.SYNC_STATE]) == _tc.STATE_CLOSED
 
     def first_claimed(self) -> None:
         """The caller is past its first claim (or will make none): the second core may claim."""
-        self._first.set()
+        self.sync[_tc.SYNC_FIRST] = 1
 
     def abandon(self) -> None:
         """Leave the unclaimed beams unclaimed (a part failed or was interrupted); a second
         core that has not checked in yet will not start."""
-        with self._lock:
-            self.hi = min(self.hi, self.lo)
-            self.closed = not self.started
-            self._first.set()
+        _tc.abandon_claims(self.sync)
 
     def check_in(self) -> bool:
         """The second core's start: False if this thread has already closed the batch."""
-        with self._lock:
-            self.started = not self.closed
-            return self.started
+        return bool(_tc.check_in(self.sync))
 
-    def close_unless_started(self) -> bool:
-        """This thread's end of claiming: True if every beam is claimed and the second core
-        has not checked in (it never will now), so there is nothing to wait for or merge."""
-        with self._lock:
-            self.closed = not self.started and self.lo >= self.hi
-            return self.closed
+
+def _claim_part(
+    loop: Callable, sync: np.ndarray, side: int, args: tuple, fs, ks, inc: np.ndarray
+) -> int:
+    """One call of core ``side``'s claim loop (``loop``: :data:`_k.grid_claim_loop` for this
+    thread, :data:`_k.sums_claim_loop` for the second core; ``args`` the batch kernel's
+    arguments onto what it writes; ``inc`` the private sums): its status. Bounded by
+    :data:`FINISH_SPINS` waits, so Python regains control to check for Ctrl-C and the
+    other core's task."""
+    return int(loop(sync, side, FINISH_SPINS, *args, fs, ks, inc, BOX_EXACT_CELLS))
 
 
 FINISH_SPINS = 200_000
-"""Reads of a flag per call of the end-of-batch kernels (a few hundred microseconds) before
-Python gets control back: to check for the second core's task having failed, for Ctrl-C,
-and to sleep :data:`FINISH_SLEEP_S` between calls while a wait drags on."""
+"""Reads of a flag (or claims found waiting) per call of the claim loops and the reset (a
+few hundred microseconds) before Python gets control back: to check for the other core's
+task having failed, for Ctrl-C, and to sleep :data:`FINISH_SLEEP_S` between calls while a
+wait drags on."""
 FINISH_SLEEP_S = 50e-6
 RESET_WAIT_S = 10.0
 """How long the second core waits, after its half of the merge, for the caller's half
@@ -650,35 +644,42 @@ def _merge_second_half(sync: np.ndarray, end: tuple) -> None:
 
 
 def _second_core_balanced(
-    args: tuple,
-    sums: _PrivateSums,
-    g: GridGeometry,
-    beams: BeamBatch,
-    claims: _Claims,
-    sync: np.ndarray,
+    args: tuple, sums: _PrivateSums, g: GridGeometry, beams: BeamBatch, claims: _Claims
 ) -> int:
     """The pool thread's side of a balanced batch (``args`` the grid's kernel arguments):
     claims from the back, summing their increments into the private grid, then (once both
     cores are done) its half of the merge, then (once the caller's half is merged) resets
     the box. Nothing at all if the batch was closed before it started; no merge if the
-    caller failed or was interrupted before both had met."""
+    caller failed or was interrupted before both had met. Returns its cell updates."""
     if not claims.check_in():
         return 0
-    total, inc = 0, sums.inc
+    inc, sync = sums.inc, claims.sync
     try:
         if not sums.clean:
             inc.fill(-0.0)
         sums.clean = False  # until reset after a merged batch
         end = _end_args(args, inc, beams, g)  # before the beams: little Python after them
-        meet = lambda: _tc.meet(sync, 1, FINISH_SPINS)  # noqa: E731
-        while (part := claims.back()) is not None:
-            total += _compose_part(_beam_slice(args, *part), inc, _NO_OBSERVED, g)
-        # published by meet's release store; the split is final once this core's claims are
-        sync[_tc.SYNC_COUNT], sync[_tc.SYNC_SPLIT] = total, claims.hi
-        # not bounded: the caller's last claim may take long; only a second interrupt before
-        # the caller marks the batch aborted (microseconds) could leave this waiting
-        if not _wait_loop(meet):
-            return total  # the caller failed or was interrupted: nothing merged
+        fs, ks = _scratch(args[5].shape[1], args[10] / g.resolution_m, g.width, g.height)
+        own = (inc, _NO_OBSERVED, *args[2:])
+        deadline = time.monotonic() + FIRST_CLAIM_WAIT_S
+        while True:
+            st = _claim_part(_k.sums_claim_loop, sync, 1, own, fs, ks, inc)
+            if st == _tc.FINISH_DONE:
+                break  # both cores have met
+            if st == _tc.FINISH_ABORTED:
+                return int(sync[_tc.SYNC_COUNT])  # the caller failed or was interrupted
+            if st == _tc.CLAIM_AGAIN:
+                deadline = time.monotonic() + FIRST_CLAIM_WAIT_S
+                continue
+            if sync[_tc.SYNC_PHASE + 1] == 0 and time.monotonic() > deadline:
+                # waiting to claim: the caller has not claimed for that long (a second
+                # interrupt in its error handling?): claim nothing more; it claims the rest
+                sync[_tc.SYNC_GAVE_UP] = 1
+                _tc.stop_turns(sync)
+            # waiting to meet is not bounded: the caller's last claim may take long; only a
+            # second interrupt before it marks the batch aborted (microseconds) could leave
+            # this waiting
+            time.sleep(FINISH_SLEEP_S)
         _merge_second_half(sync, end)
     except BaseException:
         _tc.abort(sync)
@@ -690,7 +691,32 @@ def _second_core_balanced(
     inc_flat, width = end[10], end[12]
     sums.clean = _wait_loop(lambda: _tc.reset_sums(sync, inc_flat, width, FINISH_SPINS),
                             timeout_s=RESET_WAIT_S)  # fmt: skip
-    return total
+    return int(sync[_tc.SYNC_COUNT])
+
+
+def _caller_part(
+    sync: np.ndarray, args: tuple, fs: np.ndarray, ks: np.ndarray, inc: np.ndarray, far: Future
+) -> int:
+    """This thread's claim loop (:data:`_k.grid_claim_loop`) called until the batch is done
+    (both halves merged: ``FINISH_DONE``) or closed (``FINISH_CLOSED``: the second core never
+    started). Raises the second core's error if it failed."""
+    while True:
+        st = _claim_part(_k.grid_claim_loop, sync, 0, args, fs, ks, inc)
+        if st in (_tc.FINISH_DONE, _tc.FINISH_CLOSED):
+            return st
+        if st == _tc.FINISH_ABORTED:
+            break
+        if far.done():  # the second core's task has ended: it failed, or it just finished
+            if sync[_tc.SYNC_PHASE] == 0:
+                _tc.stop_turns(sync)  # its turn will not come: claim the rest alone
+                continue
+            if _claim_part(_k.grid_claim_loop, sync, 0, args, fs, ks, inc) == _tc.FINISH_DONE:
+                return _tc.FINISH_DONE
+            break
+        if st == _tc.FINISH_WAITING:
+            time.sleep(FINISH_SLEEP_S)  # a wait (for a turn, or in the end) that drags on
+    _join(far)  # the second core failed: its error is raised here
+    raise RuntimeError("the second core stopped without an error")  # pragma: no cover
 
 
 def _apply_two_cores_balanced(
@@ -704,35 +730,27 @@ def _apply_two_cores_balanced(
     split, and so the rounding and the clamps, depend on timing). A split fixed in advance
     from estimated costs left one core waiting for the other whenever the estimate, the
     second core's wake-up or the machine was off: on the room benchmark the second part
-    took 2.3 to 3.6 ms against 2.2 to 2.7 ms for the first. The end (meeting, the merge,
-    waiting for the other half) runs in numba with the GIL released
-    (:func:`framework.kernels._two_core.finish_increments`): as Python (a barrier, then
-    joining the task) it took 120-200 us from the last beam to the return, most of it in
-    hand-overs of the GIL. ``claims`` (tests) fixes how the beams are claimed."""
+    took 2.3 to 3.6 ms against 2.2 to 2.7 ms for the first. Each core's part, claims and
+    end (meeting, the merge, waiting for the other half), runs as one call with the GIL
+    released (:data:`_k.grid_claim_loop`, :data:`_k.sums_claim_loop`): as Python (a
+    barrier, then joining the task) the end took 120-200 us from the last beam to the
+    return, most of it in hand-overs of the GIL, and the Python between claims 8-15 us a
+    claim. ``claims`` (tests) fixes how the beams are claimed."""
     n = len(beams)
     sums = _increment_grids(args[0].shape)
     claims = _Claims(n) if claims is None else claims
-    sync = np.zeros(_tc.SYNC_SIZE, np.int64)
+    sync = claims.sync
     far: Future | None = None
-    total = 0
     try:
         # inside the try: an interrupt right after the task is queued still releases it
-        far = _pool().submit(_second_core_balanced, args, sums, g, beams, claims, sync)
+        far = _pool().submit(_second_core_balanced, args, sums, g, beams, claims)
         fs, ks = _scratch(beams.masses.shape[1], beams.bin_width_m / g.resolution_m, g.width,
                           g.height)  # fmt: skip
-        # before the beams: the Python between the last beam and the end is little, as the
-        # second core, done at about the same time, may be waiting for the GIL meanwhile
-        finish = (sync, *_end_args(args, sums.inc, beams, g), FINISH_SPINS)
         try:
-            while (part := claims.front()) is not None:
-                total += int(_k.apply_beams_kernel(*_beam_slice(args, *part), fs, ks))
+            if _caller_part(sync, args, fs, ks, sums.inc, far) == _tc.FINISH_CLOSED:
+                return int(sync[_tc.SYNC_CALLER_COUNT])  # the second core touches nothing
         finally:
-            claims.first_claimed()  # also if front() is overridden or this part failed
-        if claims.close_unless_started():
-            return total  # the second core will touch nothing
-        if not _wait_loop(lambda: _tc.finish_increments(*finish), far):
-            _join(far)  # the second core failed: its error is raised here
-            raise RuntimeError("the second core stopped without an error")  # pragma: no cover
+            claims.first_claimed()  # also if this part failed
     except BaseException:
         # failed or interrupted: the second core stops claiming and, unless both had met,
         # merges nothing (past that, either half of the box may be merged and not the other);
@@ -742,7 +760,7 @@ def _apply_two_cores_balanced(
         if far is not None:
             _join(far)
         raise
-    return total + int(sync[_tc.SYNC_COUNT])
+    return int(sync[_tc.SYNC_CALLER_COUNT] + sync[_tc.SYNC_COUNT])
 
 
 _SCRATCH = threading.local()
@@ -876,14 +894,19 @@ def warm_up(
         if merge == "increments":  # a batch this small stays on one core: its end by hand
             inc = np.full(grid.log_odds.shape, -0.0, np.float32)
             args = _kernel_args(grid, two, *_codes(rasterizer, rule), 0.3)
-            _compose_part(args, inc, _NO_OBSERVED, grid.geometry)
-            sync = np.zeros(_tc.SYNC_SIZE, np.int64)
-            end = _end_args(args, inc, two, grid.geometry)
-            sync[_tc.SYNC_SPLIT] = 1
-            _tc.meet(sync, 1, 1)  # the second core arrives, and does not wait
-            _tc.merge_half(sync, 1, *end)
-            _tc.finish_increments(sync, *end, 1)
-            _tc.reset_sums(sync, end[10], end[12], 1)
+            fs, ks = _scratch(2, 1.0, 4, 4)
+            # a fixed split, the second core's claims first, so that each loop runs through
+            # to its end without waiting: the caller meets an arrived second core, merges
+            # its half, and sees the second half as merged
+            sync = _tc.new_sync(2, 1, split=1)
+            sync[_tc.SYNC_FIRST] = sync[_tc.SYNC_STATE] = 1
+            _claim_part(_k.sums_claim_loop, sync, 1, (inc, _NO_OBSERVED, *args[2:]), fs, ks, inc)
+            _tc.merge_half(sync, 1, *_end_args(args, inc, two, grid.geometry))
+            _claim_part(_k.grid_claim_loop, sync, 0, args, fs, ks, inc)
+            _tc.reset_sums(sync, inc.reshape(-1), 4, 1)
+            _tc.check_in(sync)
+            _tc.stop_turns(sync)
+            _tc.abandon_claims(sync)
             _tc.abort(sync)
         _box(two, grid.geometry, 1)  # the composed merge's box; "auto" plans with it
         if threads == "auto":

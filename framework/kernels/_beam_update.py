@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 from numba import njit
 
-from framework.kernels import _traverse
+from framework.kernels import _traverse, _two_core
 from framework.kernels._traverse import (
     CHORD_EPS,
     MODE_ADD,
@@ -54,9 +54,12 @@ FREE_TOL = 1e-9
 THESIS_MIN_EVIDENCE = 1e-4
 """Appendix C's guard against division by zero (``if(sum < 10e-5) sum = 10e-5``)."""
 
-# numba's cache keys a kernel on its own file only; the kernels below inline _traverse, so
-# they close over a digest of its source and recompile when it changes.
-_TRAVERSE_STAMP = int(hashlib.sha256(Path(_traverse.__file__).read_bytes()).hexdigest()[:12], 16)
+# numba's cache keys a kernel on its own file only; the kernels below inline _traverse and
+# call _two_core's claims, so they close over a digest of both sources and recompile when
+# either changes.
+_SOURCES_STAMP = int(
+    hashlib.sha256(b"".join(Path(m.__file__).read_bytes() for m in (_traverse, _two_core)))
+    .hexdigest()[:12], 16)  # fmt: skip
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -559,10 +562,74 @@ def _make_kernels(stamp):
             out_iy[c] = out_f[c] // width
         return k
 
-    return _make_batch_kernel(stamp, False), _make_batch_kernel(stamp, True), rasterize_one
+    grid_kernel, sums_kernel = _make_batch_kernel(stamp, False), _make_batch_kernel(stamp, True)
+    return (grid_kernel, sums_kernel, _make_claim_loop(stamp, grid_kernel),
+            _make_claim_loop(stamp, sums_kernel), rasterize_one)  # fmt: skip
 
 
-apply_beams_kernel, sum_beams_kernel, rasterize_one = _make_kernels(_TRAVERSE_STAMP)
+def _make_claim_loop(stamp, kernel):
+    """A core's side of a balanced two-core batch as one call (:func:`._two_core.claim`):
+    ``kernel`` (the batch kernel onto the grid, or into summed increments) on each claim,
+    then the end of the batch up to the second core's half of the merge."""
+
+    @njit(cache=True, nogil=True, _nrt=False, error_model="numpy")
+    def claim_loop(sync, side, max_waits, log_odds, observed, origins, angles, window_start,
+                   masses, n_bins, ox, oy, res, bin_width, free_value, pmin, pmax, lmin, lmax,
+                   rasterizer, rule, fs, ks, inc, exact_cells):  # fmt: skip
+        """Core ``side``'s whole part of a balanced batch, the GIL released throughout:
+        claim beams and apply them with the batch kernel (same arguments after
+        ``max_waits``; counts summed into ``sync``) until none is left, then arrive (the
+        second core having published its split) and meet the other core
+        (:func:`._two_core.meet`); the caller (side 0) then merges its half of the box
+        (``inc``: the private sums; ``exact_cells``: :func:`._two_core.merge_box`) and waits
+        for the second core's half, which that core merges on return. Returns a status:
+        ``FINISH_DONE``; ``FINISH_CLOSED`` (the caller: the second core never started);
+        ``FINISH_ABORTED``; ``FINISH_WAITING`` after ``max_waits`` claims or reads of a flag
+        found it had to wait, and ``CLAIM_AGAIN`` after each claim when the cores take
+        turns: call again, it carries on from the phase reached. As Python, each core spent
+        8-15 us between claims (the claim's lock, the slices, the kernel's dispatch), about
+        six times a batch, and 60 us from its last beam to the next kernel of the end."""
+        if stamp < 0:
+            return _two_core.FINISH_ABORTED
+        if sync[_two_core.SYNC_PHASE + side] == 0:
+            count = _two_core.SYNC_CALLER_COUNT if side == 0 else _two_core.SYNC_COUNT
+            waits = 0
+            while True:
+                b0, b1 = _two_core.claim(sync, side)
+                if b0 == _two_core.CLAIM_NONE:
+                    break
+                if b0 == _two_core.CLAIM_WAIT:
+                    waits += 1
+                    if waits >= max_waits:
+                        return _two_core.FINISH_WAITING
+                    continue
+                sync[count] += kernel(
+                    log_odds, observed, origins[b0:b1], angles[b0:b1], window_start[b0:b1],
+                    masses[b0:b1], n_bins[b0:b1], ox, oy, res, bin_width, free_value, pmin,
+                    pmax, lmin, lmax, rasterizer, rule, fs, ks)  # fmt: skip
+                if sync[_two_core.SYNC_TURN] >= 0:
+                    return _two_core.CLAIM_AGAIN
+            if side == 0:
+                if _two_core.close_unless_started(sync):
+                    return _two_core.FINISH_CLOSED
+            else:  # final once this core's claims are; published by meet's release store
+                sync[_two_core.SYNC_SPLIT] = _two_core.unpack_claims(
+                    _two_core.load_acquire(sync, _two_core.SYNC_CLAIMS))[1]  # fmt: skip
+        if side == 1:
+            return _two_core.meet(sync, 1, max_waits)
+        height, width = log_odds.shape
+        flat = inc.reshape(inc.size)
+        return _two_core.finish_increments(
+            sync, origins, window_start, n_bins, bin_width, ox, oy, res, exact_cells,
+            log_odds.reshape(log_odds.size), observed.reshape(observed.size).view(np.uint8),
+            flat, flat.view(np.uint32), width, height, np.float32(lmin), np.float32(lmax),
+            max_waits)  # fmt: skip
+
+    return claim_loop
+
+
+(apply_beams_kernel, sum_beams_kernel, grid_claim_loop, sums_claim_loop,
+ rasterize_one) = _make_kernels(_SOURCES_STAMP)  # fmt: skip
 
 
 SPLIT_SAMPLES = 1024

@@ -61,6 +61,23 @@ def store_release(typingctx, arr, idx, value):
     return types.none(arr, idx, value), codegen
 
 
+@intrinsic
+def compare_swap(typingctx, arr, idx, expected, value):
+    """Set ``arr[idx]`` to ``value`` if it holds ``expected`` (sequentially consistent
+    compare-and-swap); returns the value it held (``arr`` as :func:`load_acquire`)."""
+    if not (isinstance(arr, types.Array) and arr.dtype == types.int64 and arr.ndim == 1):
+        return None
+
+    def codegen(context, builder, sig, args):
+        ptr = _item_pointer(context, builder, sig.args[0], args[0], args[1])
+        old = context.cast(builder, args[2], sig.args[2], types.int64)
+        val = context.cast(builder, args[3], sig.args[3], types.int64)
+        pair = builder.cmpxchg(ptr, old, val, "seq_cst", "seq_cst")
+        return builder.extract_value(pair, 0)
+
+    return types.int64(arr, idx, expected, value), codegen
+
+
 @njit(cache=True, nogil=True, _nrt=False)
 def merge_composed(log_odds, observed, cm, r0, r1, c0, c1):
     """Apply the composed maps ``cm`` (height, width, 3) of rows ``r0:r1``, columns ``c0:c1``
@@ -170,11 +187,144 @@ SYNC_BOX = 9
 """The second core's merge box (r0, r1, c0, c1), recorded by it before it marks its half
 merged: the reset after the merge (:func:`reset_sums`) must not read the caller's beams,
 which the caller may reuse once the call has returned."""
-SYNC_SIZE = 13
+SYNC_CLAIMS = 13
+"""The unclaimed beams ``lo:hi``, packed as ``lo | hi << 32`` (one word, so a claim is one
+compare-and-swap): the caller claims from the front, the second core from the back
+(:func:`claim`)."""
+SYNC_FIRST = 14
+"""Set once the caller has made its first claim (or found none, or gave up): the second
+core claims nothing before."""
+SYNC_STATE = 15
+"""``STATE_OPEN``, then ``STATE_STARTED`` (the second core checked in, :func:`check_in`) or
+``STATE_CLOSED`` (the caller found every beam claimed before that, or gave up): whichever
+comes first."""
+SYNC_MIN_BEAMS = 16
+SYNC_FIXED_SPLIT = 17
+"""``-1``, or a split fixed in advance: the caller claims ``0:split``, the second core
+``split:n`` (tests)."""
+SYNC_TURN = 18
+"""``-1``, or the core whose turn it is to claim: the cores claim in turn, each claim its
+own call of the claim loop (tests and diagnostics: the same split on every run)."""
+SYNC_GAVE_UP = 19
+"""Set by the second core's Python when it waited too long for a claim: it claims no more."""
+SYNC_CALLER_COUNT = 20
+"""The caller's cell updates (the second core's are :data:`SYNC_COUNT`), summed by the claim
+loops."""
+SYNC_SIZE = 21
 FINISH_DONE = 0
 FINISH_WAITING = 1
 """Returned after ``max_spins`` reads of a flag: call again (the phase reached is kept)."""
 FINISH_ABORTED = 2
+CLAIM_AGAIN = 3
+"""A claim loop's return with turns: it has applied one claim; call again."""
+FINISH_CLOSED = 4
+"""The caller's claim loop: every beam was claimed before the second core checked in; it
+never will now, nothing to wait for or merge."""
+STATE_OPEN = 0
+STATE_STARTED = 1
+STATE_CLOSED = 2
+CLAIM_NONE = -1
+""":func:`claim`'s ``(b0, b1)`` when no beam is left to claim."""
+CLAIM_WAIT = -2
+"""... when this core must wait: for the caller's first claim, or for its turn."""
+_LOW32 = (1 << 32) - 1
+MAX_CLAIM_BEAMS = 1 << 31
+"""Batches up to this many beams (``lo`` and ``hi`` are packed in 32 bits each)."""
+
+
+def new_sync(n: int, min_beams: int, split: int = -1, turns: bool = False) -> np.ndarray:
+    """The ``sync`` array of a balanced batch of ``n`` beams: all beams unclaimed, claims of
+    at least ``min_beams``, optionally a fixed split or turns (:data:`SYNC_FIXED_SPLIT`,
+    :data:`SYNC_TURN`)."""
+    if not 0 <= n < MAX_CLAIM_BEAMS:
+        raise ValueError(f"a two-core batch holds fewer than {MAX_CLAIM_BEAMS} beams, got {n}")
+    sync = np.zeros(SYNC_SIZE, np.int64)
+    sync[SYNC_CLAIMS] = n << 32
+    sync[SYNC_MIN_BEAMS] = max(1, min_beams)
+    sync[SYNC_FIXED_SPLIT] = split
+    sync[SYNC_TURN] = 0 if turns else -1
+    return sync
+
+
+@njit(cache=True, nogil=True, inline="always")
+def unpack_claims(word):
+    """``(lo, hi)`` of a :data:`SYNC_CLAIMS` word."""
+    return word & _LOW32, word >> 32
+
+
+@njit(cache=True, nogil=True)
+def claim(sync, side):
+    """Claim beams for core ``side`` (0 the caller, from the front; 1 the second core, from
+    the back): a quarter of what is left, at least ``sync[SYNC_MIN_BEAMS]`` (or the fixed
+    split's part). Returns ``(b0, b1)``, or ``(CLAIM_NONE, CLAIM_NONE)`` once the two ends
+    have met, or ``(CLAIM_WAIT, CLAIM_WAIT)`` before the caller's first claim (side 1) or
+    while it is the other core's turn. Lock-free: a compare-and-swap of the packed word,
+    retried if the other core claimed in between."""
+    if side == 1:
+        if load_acquire(sync, SYNC_GAVE_UP) != 0:
+            return CLAIM_NONE, CLAIM_NONE
+        if load_acquire(sync, SYNC_FIRST) == 0:
+            return CLAIM_WAIT, CLAIM_WAIT
+    while True:
+        word = load_acquire(sync, SYNC_CLAIMS)
+        lo, hi = unpack_claims(word)
+        fixed = sync[SYNC_FIXED_SPLIT]
+        if lo >= hi or (fixed >= 0 and (lo >= fixed if side == 0 else hi <= fixed)):
+            if side == 0:
+                store_release(sync, SYNC_FIRST, 1)
+            return CLAIM_NONE, CLAIM_NONE
+        turn = load_acquire(sync, SYNC_TURN)
+        if turn >= 0 and turn != side:
+            return CLAIM_WAIT, CLAIM_WAIT
+        if fixed >= 0:
+            b0, b1 = (lo, fixed) if side == 0 else (fixed, hi)
+        else:
+            size = min(hi - lo, max(sync[SYNC_MIN_BEAMS], (hi - lo) // 4))
+            b0, b1 = (lo, lo + size) if side == 0 else (hi - size, hi)
+        new = (b1 | (hi << 32)) if side == 0 else (lo | (b0 << 32))
+        if compare_swap(sync, SYNC_CLAIMS, word, new) == word:
+            if side == 0:
+                store_release(sync, SYNC_FIRST, 1)
+            if turn >= 0:  # the other's turn, unless turns were stopped meanwhile
+                compare_swap(sync, SYNC_TURN, side, 1 - side)
+            return b0, b1
+
+
+@njit(cache=True, nogil=True)
+def check_in(sync):
+    """The second core's start: False if the caller has already closed the batch."""
+    return compare_swap(sync, SYNC_STATE, STATE_OPEN, STATE_STARTED) != STATE_CLOSED
+
+
+@njit(cache=True, nogil=True)
+def close_unless_started(sync):
+    """The caller's end of claiming: True if every beam is claimed and the second core has
+    not checked in (it never will now), so there is nothing to wait for or merge."""
+    lo, hi = unpack_claims(load_acquire(sync, SYNC_CLAIMS))
+    if lo < hi:
+        return False
+    return compare_swap(sync, SYNC_STATE, STATE_OPEN, STATE_CLOSED) != STATE_STARTED
+
+
+@njit(cache=True, nogil=True)
+def stop_turns(sync):
+    """No more turns: each core claims as it goes (a core that waited too long for its turn
+    or gave up claiming lets the other claim the rest)."""
+    store_release(sync, SYNC_TURN, -1)
+
+
+@njit(cache=True, nogil=True)
+def abandon_claims(sync):
+    """Leave the unclaimed beams unclaimed (a part failed or was interrupted); a second core
+    that has not checked in yet will not start; no core waits for a claim or a turn."""
+    while True:
+        word = load_acquire(sync, SYNC_CLAIMS)
+        lo, hi = unpack_claims(word)
+        if compare_swap(sync, SYNC_CLAIMS, word, lo | (min(lo, hi) << 32)) == word:
+            break
+    compare_swap(sync, SYNC_STATE, STATE_OPEN, STATE_CLOSED)
+    store_release(sync, SYNC_TURN, -1)
+    store_release(sync, SYNC_FIRST, 1)
 
 
 @njit(cache=True, nogil=True, inline="always")

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -88,23 +89,7 @@ class FixedSplit(bu._Claims):
     ``0:split`` at once, the second core ``split:n``."""
 
     def __init__(self, n: int, split: int) -> None:
-        super().__init__(n)
-        self.n, self.split = n, split
-
-    def front(self):
-        with self._lock:
-            self._first.set()
-            if self.lo >= self.split:
-                return None
-            self.lo = self.split
-            return 0, self.split
-
-    def back(self):
-        with self._lock:
-            if self.hi <= self.split:
-                return None
-            self.hi = self.split
-            return self.split, self.n
+        super().__init__(n, split=split)
 
 
 class Alternating(bu._Claims):
@@ -113,40 +98,7 @@ class Alternating(bu._Claims):
     cores take part and the split is the same on every run."""
 
     def __init__(self, n: int, min_beams: int = bu.CLAIM_MIN_BEAMS) -> None:
-        super().__init__(n, min_beams)
-        self._turn = threading.Condition(self._lock)
-        self._front_next = True
-
-    def _take(self, front: bool):
-        with self._turn:
-            if front:
-                self._first.set()
-            assert self._turn.wait_for(
-                lambda: self._front_next == front or self.lo >= self.hi, timeout=30
-            ), "the other core never took its turn"
-            if self.lo >= self.hi:
-                return None
-            size = self._size()
-            if front:
-                self.lo += size
-                part = (self.lo - size, self.lo)
-            else:
-                self.hi -= size
-                part = (self.hi, self.hi + size)
-            self._front_next = not front
-            self._turn.notify_all()
-            return part
-
-    def front(self):
-        return self._take(True)
-
-    def back(self):
-        return self._take(False)
-
-    def abandon(self) -> None:
-        super().abandon()
-        with self._turn:
-            self._turn.notify_all()
+        super().__init__(n, min_beams, turns=True)
 
 
 def balanced(grid, batch, claims, rasterizer="center_point"):
@@ -372,26 +324,26 @@ def test_a_caller_failing_after_the_second_core_summed_its_part_merges_nothing(m
     grid = moderate_grid(geometry, 5)
     monkeypatch.setattr(bu, "_Claims", Alternating)
     calls = {"main": 0, "second": 0}
-    slice_, compose = bu._beam_slice, bu._compose_part
+    claim_part = bu._claim_part
 
-    def failing_slice(args, b0, b1):
+    def failing(loop, sync, side, *a):
         if threading.current_thread() is threading.main_thread():
             calls["main"] += 1
             if calls["main"] == 2:
+                # this thread's second claim, once the second core has taken its turn
+                deadline = time.monotonic() + 30
+                while sync[_tc.SYNC_TURN] == 1 and time.monotonic() < deadline:
+                    time.sleep(1e-3)
                 raise KeyboardInterrupt
-        return slice_(args, b0, b1)
+        else:
+            calls["second"] += 1
+        return claim_part(loop, sync, side, *a)
 
-    def counted(*a):
-        calls["second"] += 1
-        return compose(*a)
-
-    monkeypatch.setattr(bu, "_beam_slice", failing_slice)
-    monkeypatch.setattr(bu, "_compose_part", counted)
+    monkeypatch.setattr(bu, "_claim_part", failing)
     two = grid.copy()
     with pytest.raises(KeyboardInterrupt):
         apply_beams(two, batch, threads=2, merge="increments")
-    monkeypatch.setattr(bu, "_beam_slice", slice_)
-    monkeypatch.setattr(bu, "_compose_part", compose)
+    monkeypatch.setattr(bu, "_claim_part", claim_part)
     assert calls["second"] >= 1  # the second core had summed a part
     first = max(bu.CLAIM_MIN_BEAMS, len(batch) // 4)  # this thread's first claim
     fields = ("origins_m", "angles_rad", "window_start_m", "masses", "n_bins")
@@ -456,6 +408,9 @@ def _second_core_does(merge: str, name: str, action: str) -> str:
     )
 
 
+PART = {"increments": "_claim_part", "composed": "_compose_part"}
+"""What the second core calls to apply its beams, by merge."""
+
 INTERRUPT_AT = "threading.Timer({}, lambda: os.kill(os.getpid(), signal.SIGINT)).start()\n"
 
 
@@ -464,10 +419,10 @@ def test_an_interrupt_while_waiting_for_the_second_core_leaves_no_thread_stuck(m
     # Ctrl-C arrives while this thread waits for a slow second part (to meet it): the
     # call raises, the second core is released, and the next two-core batch completes
     out = _run_python(
-        _second_core_does(merge, "_compose_part", "time.sleep(0.5)")
+        _second_core_does(merge, PART[merge], "time.sleep(0.5)")
         + INTERRUPT_AT.format(0.2)
         + "try:\n    run()\nexcept KeyboardInterrupt:\n    print('interrupted')\n"
-        "bu._compose_part = orig\nrun()\nprint('next batch done')\n"
+        f"bu.{PART[merge]} = orig\nrun()\nprint('next batch done')\n"
     )
     assert out.split() == ["interrupted", "next", "batch", "done"]
 
@@ -490,9 +445,9 @@ def test_an_interrupt_during_the_second_cores_merge_waits_for_it_before_raising(
 @pytest.mark.parametrize("merge", ["increments", "composed"])
 def test_a_failing_second_core_raises_its_error_here_and_leaves_no_thread_stuck(merge):
     out = _run_python(
-        _second_core_does(merge, "_compose_part", "raise MemoryError('second core')")
+        _second_core_does(merge, PART[merge], "raise MemoryError('second core')")
         + "try:\n    run()\nexcept MemoryError as e:\n    print('raised', e)\n"
-        "bu._compose_part = orig\nrun()\nprint('next batch done')\n"
+        f"bu.{PART[merge]} = orig\nrun()\nprint('next batch done')\n"
     )
     assert out.split() == ["raised", "second", "core", "next", "batch", "done"]
 
@@ -530,8 +485,8 @@ def test_warm_up_prepares_the_increments_merge():
     code = (
         "import framework.beam_update as bu\n"
         "from framework.kernels import _beam_update as k, _two_core as tc\n"
-        "ends = (k.sum_beams_kernel, tc.meet, tc.merge_half, tc.finish_increments,\n"
-        "        tc.reset_sums, tc.abort)\n"
+        "ends = (k.grid_claim_loop, k.sums_claim_loop, tc.check_in, tc.merge_half,\n"
+        "        tc.reset_sums, tc.stop_turns, tc.abandon_claims, tc.abort)\n"
         "bu.warm_up('center_point', 'bayes', threads=2)\n"
         "assert not any(f.signatures for f in ends)\n"
         "bu.warm_up('center_point', 'bayes', threads=2, merge='increments')\n"
