@@ -13,8 +13,8 @@ from a second set of two-core runs with each core's claim loop wrapped (its clai
 end of the batch, one call with the GIL released), it prints the median time from the call
 to the start of each core's loop, to its end (the second core's once both cores have met;
 the caller's once both halves are merged), to the end of the second core's half of the
-merge, and to the caller's return. The README's two-core figures at quiet times come from this script: this
-machine's two cores change speed within minutes, so run it a few times.
+merge, and to the caller's return. The README's two-core figures at quiet times come from
+this script: this machine's two cores change speed within minutes, so run it a few times.
 """
 
 from __future__ import annotations
