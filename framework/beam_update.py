@@ -581,7 +581,7 @@ class _Claims:
 
     def first_claimed(self) -> None:
         """The caller is past its first claim (or will make none): the second core may claim."""
-        self.sync[_tc.SYNC_FIRST] = 1
+        _tc.first_claimed(self.sync)
 
     def abandon(self) -> None:
         """Leave the unclaimed beams unclaimed (a part failed or was interrupted); a second
@@ -598,9 +598,11 @@ def _claim_part(
 ) -> int:
     """One call of core ``side``'s claim loop (``loop``: :data:`_k.grid_claim_loop` for this
     thread, :data:`_k.sums_claim_loop` for the second core; ``args`` the batch kernel's
-    arguments onto what it writes; ``inc`` the private sums): its status. Bounded by
-    :data:`FINISH_SPINS` waits, so Python regains control to check for Ctrl-C and the
-    other core's task."""
+    arguments onto what it writes; ``inc`` the private sums): its status. One call applies
+    all the beams the core claims and goes on to the end of the batch; each of its waits
+    (to claim, to meet, for the other half) returns to Python after :data:`FINISH_SPINS`
+    reads, to check for Ctrl-C and the other core's task. So Ctrl-C takes effect once this
+    core's claims are done (as on one core, where a batch is one kernel call)."""
     return int(loop(sync, side, FINISH_SPINS, *args, fs, ks, inc, BOX_EXACT_CELLS))
 
 
@@ -616,13 +618,10 @@ before it resets its sums (the caller merges at once: only an interrupt that kep
 marking the batch aborted makes this wait end; the sums are then refilled next time)."""
 
 
-def _wait_loop(
-    call: Callable[[], int], far: Future | None = None, timeout_s: float = math.inf
-) -> bool:
+def _wait_loop(call: Callable[[], int], timeout_s: float = math.inf) -> bool:
     """Call an end-of-batch kernel until it is done (True) or the batch aborted (False).
-    ``far``: the second core's task, which when it has ended while this waits has failed
-    (or just finished, which one more call tells). ``timeout_s``: give up (False) after
-    that long, for a wait that has no reason to be long."""
+    ``timeout_s``: give up (False) after that long, for a wait that has no reason to be
+    long."""
     deadline = time.monotonic() + timeout_s
     while True:
         st = call()
@@ -630,8 +629,6 @@ def _wait_loop(
             return True
         if st == _tc.FINISH_ABORTED:
             return False
-        if far is not None and far.done():
-            return call() == _tc.FINISH_DONE
         if time.monotonic() > deadline:
             return False
         time.sleep(FINISH_SLEEP_S)
@@ -658,7 +655,7 @@ def _second_core_balanced(
         if not sums.clean:
             inc.fill(-0.0)
         sums.clean = False  # until reset after a merged batch
-        end = _end_args(args, inc, beams, g)  # before the beams: little Python after them
+        end = _end_args(args, inc, beams, g)
         fs, ks = _scratch(args[5].shape[1], args[10] / g.resolution_m, g.width, g.height)
         own = (inc, _NO_OBSERVED, *args[2:])
         deadline = time.monotonic() + FIRST_CLAIM_WAIT_S
@@ -674,8 +671,7 @@ def _second_core_balanced(
             if sync[_tc.SYNC_PHASE + 1] == 0 and time.monotonic() > deadline:
                 # waiting to claim: the caller has not claimed for that long (a second
                 # interrupt in its error handling?): claim nothing more; it claims the rest
-                sync[_tc.SYNC_GAVE_UP] = 1
-                _tc.stop_turns(sync)
+                _tc.give_up(sync)
             # waiting to meet is not bounded: the caller's last claim may take long; only a
             # second interrupt before it marks the batch aborted (microseconds) could leave
             # this waiting
@@ -700,15 +696,22 @@ def _caller_part(
     """This thread's claim loop (:data:`_k.grid_claim_loop`) called until the batch is done
     (both halves merged: ``FINISH_DONE``) or closed (``FINISH_CLOSED``: the second core never
     started). Raises the second core's error if it failed."""
+    deadline = time.monotonic() + FIRST_CLAIM_WAIT_S
     while True:
         st = _claim_part(_k.grid_claim_loop, sync, 0, args, fs, ks, inc)
         if st in (_tc.FINISH_DONE, _tc.FINISH_CLOSED):
             return st
         if st == _tc.FINISH_ABORTED:
             break
+        if st == _tc.CLAIM_AGAIN:
+            deadline = time.monotonic() + FIRST_CLAIM_WAIT_S
+        elif sync[_tc.SYNC_PHASE] == 0 and time.monotonic() > deadline:
+            # waiting for a turn, or for the second core's fixed part (tests' policies): it
+            # has not come for that long (the pool's thread held up?): claim the rest
+            _tc.go_alone(sync)
         if far.done():  # the second core's task has ended: it failed, or it just finished
             if sync[_tc.SYNC_PHASE] == 0:
-                _tc.stop_turns(sync)  # its turn will not come: claim the rest alone
+                _tc.go_alone(sync)  # its turn will not come: claim the rest alone
                 continue
             if _claim_part(_k.grid_claim_loop, sync, 0, args, fs, ks, inc) == _tc.FINISH_DONE:
                 return _tc.FINISH_DONE
@@ -905,7 +908,9 @@ def warm_up(
             _claim_part(_k.grid_claim_loop, sync, 0, args, fs, ks, inc)
             _tc.reset_sums(sync, inc.reshape(-1), 4, 1)
             _tc.check_in(sync)
-            _tc.stop_turns(sync)
+            _tc.first_claimed(sync)
+            _tc.go_alone(sync)
+            _tc.give_up(sync)
             _tc.abandon_claims(sync)
             _tc.abort(sync)
         _box(two, grid.geometry, 1)  # the composed merge's box; "auto" plans with it

@@ -54,12 +54,17 @@ FREE_TOL = 1e-9
 THESIS_MIN_EVIDENCE = 1e-4
 """Appendix C's guard against division by zero (``if(sum < 10e-5) sum = 10e-5``)."""
 
-# numba's cache keys a kernel on its own file only; the kernels below inline _traverse and
-# call _two_core's claims, so they close over a digest of both sources and recompile when
-# either changes.
-_SOURCES_STAMP = int(
-    hashlib.sha256(b"".join(Path(m.__file__).read_bytes() for m in (_traverse, _two_core)))
-    .hexdigest()[:12], 16)  # fmt: skip
+
+# numba's cache keys a kernel on its own file only; the kernels below inline _traverse (the
+# claim loops also call _two_core), so they close over a digest of those sources and
+# recompile when one changes.
+def _digest(*modules) -> int:
+    return int(hashlib.sha256(b"".join(Path(m.__file__).read_bytes() for m in modules))
+               .hexdigest()[:12], 16)  # fmt: skip
+
+
+_TRAVERSE_STAMP = _digest(_traverse)
+_CLAIMS_STAMP = _digest(_traverse, _two_core)
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -562,15 +567,15 @@ def _make_kernels(stamp):
             out_iy[c] = out_f[c] // width
         return k
 
-    grid_kernel, sums_kernel = _make_batch_kernel(stamp, False), _make_batch_kernel(stamp, True)
-    return (grid_kernel, sums_kernel, _make_claim_loop(stamp, grid_kernel),
-            _make_claim_loop(stamp, sums_kernel), rasterize_one)  # fmt: skip
+    return _make_batch_kernel(stamp, False), _make_batch_kernel(stamp, True), rasterize_one
 
 
-def _make_claim_loop(stamp, kernel):
-    """A core's side of a balanced two-core batch as one call (:func:`._two_core.claim`):
-    ``kernel`` (the batch kernel onto the grid, or into summed increments) on each claim,
-    then the end of the batch up to the second core's half of the merge."""
+def _make_claim_loop(stamp, sums):
+    """A core's side of a balanced two-core batch as one call (:func:`._two_core.claim`): the
+    batch kernel onto the grid (``sums`` False) or into summed increments (True) on each
+    claim, then the end of the batch up to the second core's half of the merge. The kernels
+    are this module's globals, not closure values: numba's cache key pickles those, and a
+    dispatcher pickles with an identity new in every process (never a cache hit)."""
 
     @njit(cache=True, nogil=True, _nrt=False, error_model="numpy")
     def claim_loop(sync, side, max_waits, log_odds, observed, origins, angles, window_start,
@@ -603,10 +608,16 @@ def _make_claim_loop(stamp, kernel):
                     if waits >= max_waits:
                         return _two_core.FINISH_WAITING
                     continue
-                sync[count] += kernel(
-                    log_odds, observed, origins[b0:b1], angles[b0:b1], window_start[b0:b1],
-                    masses[b0:b1], n_bins[b0:b1], ox, oy, res, bin_width, free_value, pmin,
-                    pmax, lmin, lmax, rasterizer, rule, fs, ks)  # fmt: skip
+                if sums:
+                    sync[count] += sum_beams_kernel(
+                        log_odds, observed, origins[b0:b1], angles[b0:b1], window_start[b0:b1],
+                        masses[b0:b1], n_bins[b0:b1], ox, oy, res, bin_width, free_value,
+                        pmin, pmax, lmin, lmax, rasterizer, rule, fs, ks)  # fmt: skip
+                else:
+                    sync[count] += apply_beams_kernel(
+                        log_odds, observed, origins[b0:b1], angles[b0:b1], window_start[b0:b1],
+                        masses[b0:b1], n_bins[b0:b1], ox, oy, res, bin_width, free_value,
+                        pmin, pmax, lmin, lmax, rasterizer, rule, fs, ks)  # fmt: skip
                 if sync[_two_core.SYNC_TURN] >= 0:
                     return _two_core.CLAIM_AGAIN
             if side == 0:
@@ -628,8 +639,9 @@ def _make_claim_loop(stamp, kernel):
     return claim_loop
 
 
-(apply_beams_kernel, sum_beams_kernel, grid_claim_loop, sums_claim_loop,
- rasterize_one) = _make_kernels(_SOURCES_STAMP)  # fmt: skip
+apply_beams_kernel, sum_beams_kernel, rasterize_one = _make_kernels(_TRAVERSE_STAMP)
+grid_claim_loop = _make_claim_loop(_CLAIMS_STAMP, False)
+sums_claim_loop = _make_claim_loop(_CLAIMS_STAMP, True)
 
 
 SPLIT_SAMPLES = 1024

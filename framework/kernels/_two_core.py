@@ -213,7 +213,8 @@ loops."""
 SYNC_SIZE = 21
 FINISH_DONE = 0
 FINISH_WAITING = 1
-"""Returned after ``max_spins`` reads of a flag: call again (the phase reached is kept)."""
+"""Returned after ``max_spins`` reads of a flag (or, by a claim loop, claims found it had to
+wait): call again (the phase reached is kept)."""
 FINISH_ABORTED = 2
 CLAIM_AGAIN = 3
 """A claim loop's return with turns: it has applied one claim; call again."""
@@ -229,7 +230,7 @@ CLAIM_WAIT = -2
 """... when this core must wait: for the caller's first claim, or for its turn."""
 _LOW32 = (1 << 32) - 1
 MAX_CLAIM_BEAMS = 1 << 31
-"""Batches up to this many beams (``lo`` and ``hi`` are packed in 32 bits each)."""
+"""Batches of fewer beams than this (``lo`` and ``hi`` are packed in 32 bits each)."""
 
 
 def new_sync(n: int, min_beams: int, split: int = -1, turns: bool = False) -> np.ndarray:
@@ -257,9 +258,10 @@ def claim(sync, side):
     """Claim beams for core ``side`` (0 the caller, from the front; 1 the second core, from
     the back): a quarter of what is left, at least ``sync[SYNC_MIN_BEAMS]`` (or the fixed
     split's part). Returns ``(b0, b1)``, or ``(CLAIM_NONE, CLAIM_NONE)`` once the two ends
-    have met, or ``(CLAIM_WAIT, CLAIM_WAIT)`` before the caller's first claim (side 1) or
-    while it is the other core's turn. Lock-free: a compare-and-swap of the packed word,
-    retried if the other core claimed in between."""
+    have met, or ``(CLAIM_WAIT, CLAIM_WAIT)`` before the caller's first claim (side 1),
+    while it is the other core's turn, or (the caller, fixed split) until the second core
+    has claimed its part: waits that the caller bounds (:func:`go_alone`). Lock-free: a
+    compare-and-swap of the packed word, retried if the other core claimed in between."""
     if side == 1:
         if load_acquire(sync, SYNC_GAVE_UP) != 0:
             return CLAIM_NONE, CLAIM_NONE
@@ -268,11 +270,13 @@ def claim(sync, side):
     while True:
         word = load_acquire(sync, SYNC_CLAIMS)
         lo, hi = unpack_claims(word)
-        fixed = sync[SYNC_FIXED_SPLIT]
-        if lo >= hi or (fixed >= 0 and (lo >= fixed if side == 0 else hi <= fixed)):
+        fixed = load_acquire(sync, SYNC_FIXED_SPLIT)
+        if lo >= hi or (fixed >= 0 and side == 1 and hi <= fixed):
             if side == 0:
                 store_release(sync, SYNC_FIRST, 1)
             return CLAIM_NONE, CLAIM_NONE
+        if fixed >= 0 and side == 0 and lo >= fixed:
+            return CLAIM_WAIT, CLAIM_WAIT  # the second core's part, not claimed yet
         turn = load_acquire(sync, SYNC_TURN)
         if turn >= 0 and turn != side:
             return CLAIM_WAIT, CLAIM_WAIT
@@ -307,10 +311,26 @@ def close_unless_started(sync):
 
 
 @njit(cache=True, nogil=True)
-def stop_turns(sync):
-    """No more turns: each core claims as it goes (a core that waited too long for its turn
-    or gave up claiming lets the other claim the rest)."""
+def go_alone(sync):
+    """No more turns and no fixed split: each core claims as it goes, a quarter of what is
+    left (a core that waited too long for the other lets it claim the rest; the claims stay
+    disjoint whichever policy the other core read)."""
     store_release(sync, SYNC_TURN, -1)
+    store_release(sync, SYNC_FIXED_SPLIT, -1)
+
+
+@njit(cache=True, nogil=True)
+def give_up(sync):
+    """The second core claims nothing more (it waited too long for a claim); the caller
+    claims the rest (:func:`go_alone`)."""
+    store_release(sync, SYNC_GAVE_UP, 1)
+    go_alone(sync)
+
+
+@njit(cache=True, nogil=True)
+def first_claimed(sync):
+    """The caller is past its first claim (or will make none): the second core may claim."""
+    store_release(sync, SYNC_FIRST, 1)
 
 
 @njit(cache=True, nogil=True)

@@ -145,6 +145,52 @@ def test_claims_from_both_ends_give_the_one_core_grid(min_beams):
     assert_same_updates(one, two, n_one, n_two)
 
 
+@pytest.mark.parametrize("policy", ["split", "turns"])
+def test_a_second_core_that_gives_up_waiting_loses_no_beam(monkeypatch, policy):
+    # this thread's first claim comes late (a slow start): the second core stops waiting
+    # for it and claims nothing; this thread then claims every beam, its fixed part or turn
+    # notwithstanding
+    geometry = GridGeometry(0.1, 60, 45)
+    batch = unclamped_batch(12, 200, geometry, False)
+    grid = moderate_grid(geometry, 4)
+    one = grid.copy()
+    n_one = apply_beams(one, batch, threads=1)
+    monkeypatch.setattr(bu, "FIRST_CLAIM_WAIT_S", 0.05)
+    claim_part, first = bu._claim_part, []
+
+    def late(loop, sync, side, *a):
+        if threading.current_thread() is threading.main_thread() and not first:
+            first.append(sync)
+            time.sleep(0.3)
+        return claim_part(loop, sync, side, *a)
+
+    monkeypatch.setattr(bu, "_claim_part", late)
+    claims = FixedSplit(len(batch), 80) if policy == "split" else Alternating(len(batch), 8)
+    two = grid.copy()
+    n_two = balanced(two, batch, claims)
+    assert first[0][_tc.SYNC_GAVE_UP] == 1 and first[0][_tc.SYNC_COUNT] == 0
+    assert_same_updates(one, two, n_one, n_two)
+
+
+@pytest.mark.parametrize("policy", ["split", "turns"])
+def test_a_held_up_second_core_leaves_this_one_to_claim_alone(monkeypatch, policy):
+    # the pool's thread is busy when the batch starts: this thread, waiting for the second
+    # core's part (fixed split) or turn, claims the rest alone after FIRST_CLAIM_WAIT_S
+    geometry = GridGeometry(0.1, 60, 45)
+    batch = unclamped_batch(12, 200, geometry, False)
+    grid = moderate_grid(geometry, 4)
+    one = grid.copy()
+    n_one = apply_beams(one, batch, threads=1)
+    monkeypatch.setattr(bu, "FIRST_CLAIM_WAIT_S", 0.05)
+    busy = bu._pool().submit(time.sleep, 0.5)
+    claims = FixedSplit(len(batch), 80) if policy == "split" else Alternating(len(batch), 8)
+    two = grid.copy()
+    n_two = balanced(two, batch, claims)
+    assert not busy.done()  # this thread did not wait for the pool's thread
+    assert_same_updates(one, two, n_one, n_two)
+    busy.result()
+
+
 def test_claims_racing_from_both_ends_give_the_one_core_grid():
     # the real claims, a few beams at a time: wherever the cores meet, nothing is lost
     geometry = GridGeometry(0.1, 60, 45)
@@ -326,13 +372,17 @@ def test_a_caller_failing_after_the_second_core_summed_its_part_merges_nothing(m
     calls = {"main": 0, "second": 0}
     claim_part = bu._claim_part
 
+    syncs = []
+
     def failing(loop, sync, side, *a):
         if threading.current_thread() is threading.main_thread():
             calls["main"] += 1
+            syncs.append(sync)
             if calls["main"] == 2:
                 # this thread's second claim, once the second core has taken its turn
                 deadline = time.monotonic() + 30
-                while sync[_tc.SYNC_TURN] == 1 and time.monotonic() < deadline:
+                while sync[_tc.SYNC_TURN] == 1:
+                    assert time.monotonic() < deadline, "the second core never claimed"
                     time.sleep(1e-3)
                 raise KeyboardInterrupt
         else:
@@ -344,7 +394,8 @@ def test_a_caller_failing_after_the_second_core_summed_its_part_merges_nothing(m
     with pytest.raises(KeyboardInterrupt):
         apply_beams(two, batch, threads=2, merge="increments")
     monkeypatch.setattr(bu, "_claim_part", claim_part)
-    assert calls["second"] >= 1  # the second core had summed a part
+    # the second core had summed a part (its task has ended: the call joined it)
+    assert calls["second"] >= 1 and syncs[0][_tc.SYNC_COUNT] > 0
     first = max(bu.CLAIM_MIN_BEAMS, len(batch) // 4)  # this thread's first claim
     fields = ("origins_m", "angles_rad", "window_start_m", "masses", "n_bins")
     head = dataclasses.replace(batch, **{f: getattr(batch, f)[:first] for f in fields})
@@ -396,13 +447,17 @@ _SETUP = (
 )
 
 
-def _second_core_does(merge: str, name: str, action: str) -> str:
+def _second_core_does(merge: str, name: str, action: str, from_call: int = 1) -> str:
     """The start of a script: a two-core batch run once, then ``bu.<name>`` doing
-    ``action`` first when the second core calls it (``orig`` is the real one)."""
+    ``action`` first when the second core calls it, from its ``from_call``-th call on
+    (``orig`` is the real one, ``a`` its arguments, ``seen`` a list printed by the test)."""
     return (
         f"MERGE = {merge!r}\n" + _SETUP + f"orig = bu.{name}\n"
+        "calls, seen = [0], []\n"
         "def patched(*a):\n"
-        f"    if threading.current_thread() is not threading.main_thread(): {action}\n"
+        "    if threading.current_thread() is not threading.main_thread():\n"
+        "        calls[0] += 1\n"
+        f"        if calls[0] >= {from_call}: {action}\n"
         "    return orig(*a)\n"
         f"bu.{name} = patched\n"
     )
@@ -410,6 +465,10 @@ def _second_core_does(merge: str, name: str, action: str) -> str:
 
 PART = {"increments": "_claim_part", "composed": "_compose_part"}
 """What the second core calls to apply its beams, by merge."""
+LATER_CALL = {"increments": 2, "composed": 1}
+"""The second core's call of ``PART`` made once it has summed (or composed) a part: with
+the cores taking turns on the script's batch (720 beams, claims of 256), the increments'
+second core claims once, then the caller claims the rest and waits to meet it."""
 
 INTERRUPT_AT = "threading.Timer({}, lambda: os.kill(os.getpid(), signal.SIGINT)).start()\n"
 
@@ -418,13 +477,17 @@ INTERRUPT_AT = "threading.Timer({}, lambda: os.kill(os.getpid(), signal.SIGINT))
 def test_an_interrupt_while_waiting_for_the_second_core_leaves_no_thread_stuck(merge):
     # Ctrl-C arrives while this thread waits for a slow second part (to meet it): the
     # call raises, the second core is released, and the next two-core batch completes
+    # (increments: the caller's phase once the slow call is over is 1, arrived: it was
+    # waiting to meet when interrupted)
+    phase = "seen.append(int(a[1][bu._tc.SYNC_PHASE]))" if merge == "increments" else "0"
     out = _run_python(
-        _second_core_does(merge, PART[merge], "time.sleep(0.5)")
+        _second_core_does(merge, PART[merge], f"time.sleep(0.5); {phase}", LATER_CALL[merge])
         + INTERRUPT_AT.format(0.2)
         + "try:\n    run()\nexcept KeyboardInterrupt:\n    print('interrupted')\n"
-        f"bu.{PART[merge]} = orig\nrun()\nprint('next batch done')\n"
+        f"bu.{PART[merge]} = orig\nrun()\nprint('next batch done', *seen)\n"
     )
-    assert out.split() == ["interrupted", "next", "batch", "done"]
+    expect_phase = ["1"] if merge == "increments" else []
+    assert out.split() == ["interrupted", "next", "batch", "done", *expect_phase]
 
 
 def test_an_interrupt_during_the_second_cores_merge_waits_for_it_before_raising():
@@ -444,12 +507,17 @@ def test_an_interrupt_during_the_second_cores_merge_waits_for_it_before_raising(
 
 @pytest.mark.parametrize("merge", ["increments", "composed"])
 def test_a_failing_second_core_raises_its_error_here_and_leaves_no_thread_stuck(merge):
+    # increments: it fails holding a summed part (its count of updates is positive)
+    count = "seen.append(int(a[1][bu._tc.SYNC_COUNT]) > 0); " if merge == "increments" else ""
     out = _run_python(
-        _second_core_does(merge, PART[merge], "raise MemoryError('second core')")
+        _second_core_does(
+            merge, PART[merge], count + "raise MemoryError('second core')", LATER_CALL[merge]
+        )  # fmt: skip
         + "try:\n    run()\nexcept MemoryError as e:\n    print('raised', e)\n"
-        f"bu.{PART[merge]} = orig\nrun()\nprint('next batch done')\n"
+        f"bu.{PART[merge]} = orig\nrun()\nprint('next batch done', *seen)\n"
     )
-    assert out.split() == ["raised", "second", "core", "next", "batch", "done"]
+    summed = ["True"] if merge == "increments" else []
+    assert out.split() == ["raised", "second", "core", "next", "batch", "done", *summed]
 
 
 def test_merge_is_checked_and_the_fusion_config_passes_it(monkeypatch):
@@ -485,8 +553,9 @@ def test_warm_up_prepares_the_increments_merge():
     code = (
         "import framework.beam_update as bu\n"
         "from framework.kernels import _beam_update as k, _two_core as tc\n"
-        "ends = (k.grid_claim_loop, k.sums_claim_loop, tc.check_in, tc.merge_half,\n"
-        "        tc.reset_sums, tc.stop_turns, tc.abandon_claims, tc.abort)\n"
+        "ends = (k.grid_claim_loop, k.sums_claim_loop, tc.check_in, tc.first_claimed,\n"
+        "        tc.merge_half, tc.reset_sums, tc.go_alone, tc.give_up, tc.abandon_claims,\n"
+        "        tc.abort)\n"
         "bu.warm_up('center_point', 'bayes', threads=2)\n"
         "assert not any(f.signatures for f in ends)\n"
         "bu.warm_up('center_point', 'bayes', threads=2, merge='increments')\n"
