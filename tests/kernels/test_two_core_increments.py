@@ -145,17 +145,25 @@ def test_claims_from_both_ends_give_the_one_core_grid(min_beams):
     assert_same_updates(one, two, n_one, n_two)
 
 
-@pytest.mark.parametrize("policy", ["split", "turns"])
-def test_a_second_core_that_gives_up_waiting_loses_no_beam(monkeypatch, policy):
-    # this thread's first claim comes late (a slow start): the second core stops waiting
-    # for it and claims nothing; this thread then claims every beam, its fixed part or turn
-    # notwithstanding
+def _waiting_case(monkeypatch, policy: str):
+    """A batch, its grid, one core's result and count, and claims of ``policy`` (a fixed
+    split or turns), with the second core's and this thread's waits to claim cut to 50 ms."""
     geometry = GridGeometry(0.1, 60, 45)
     batch = unclamped_batch(12, 200, geometry, False)
     grid = moderate_grid(geometry, 4)
     one = grid.copy()
     n_one = apply_beams(one, batch, threads=1)
     monkeypatch.setattr(bu, "FIRST_CLAIM_WAIT_S", 0.05)
+    claims = FixedSplit(len(batch), 80) if policy == "split" else Alternating(len(batch), 8)
+    return batch, grid, one, n_one, claims
+
+
+@pytest.mark.parametrize("policy", ["split", "turns"])
+def test_a_second_core_that_gives_up_waiting_loses_no_beam(monkeypatch, policy):
+    # this thread's first claim comes late (a slow start): the second core stops waiting
+    # for it and claims nothing; this thread then claims every beam, its fixed part or turn
+    # notwithstanding
+    batch, grid, one, n_one, claims = _waiting_case(monkeypatch, policy)
     claim_part, first = bu._claim_part, []
 
     def late(loop, sync, side, *a):
@@ -165,7 +173,6 @@ def test_a_second_core_that_gives_up_waiting_loses_no_beam(monkeypatch, policy):
         return claim_part(loop, sync, side, *a)
 
     monkeypatch.setattr(bu, "_claim_part", late)
-    claims = FixedSplit(len(batch), 80) if policy == "split" else Alternating(len(batch), 8)
     two = grid.copy()
     n_two = balanced(two, batch, claims)
     assert first[0][_tc.SYNC_GAVE_UP] == 1 and first[0][_tc.SYNC_COUNT] == 0
@@ -176,14 +183,8 @@ def test_a_second_core_that_gives_up_waiting_loses_no_beam(monkeypatch, policy):
 def test_a_held_up_second_core_leaves_this_one_to_claim_alone(monkeypatch, policy):
     # the pool's thread is busy when the batch starts: this thread, waiting for the second
     # core's part (fixed split) or turn, claims the rest alone after FIRST_CLAIM_WAIT_S
-    geometry = GridGeometry(0.1, 60, 45)
-    batch = unclamped_batch(12, 200, geometry, False)
-    grid = moderate_grid(geometry, 4)
-    one = grid.copy()
-    n_one = apply_beams(one, batch, threads=1)
-    monkeypatch.setattr(bu, "FIRST_CLAIM_WAIT_S", 0.05)
+    batch, grid, one, n_one, claims = _waiting_case(monkeypatch, policy)
     busy = bu._pool().submit(time.sleep, 0.5)
-    claims = FixedSplit(len(batch), 80) if policy == "split" else Alternating(len(batch), 8)
     two = grid.copy()
     n_two = balanced(two, batch, claims)
     assert not busy.done()  # this thread did not wait for the pool's thread
