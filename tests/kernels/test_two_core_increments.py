@@ -190,6 +190,7 @@ def test_a_held_up_second_core_leaves_this_one_to_claim_alone(monkeypatch, polic
     assert not busy.done()  # this thread did not wait for the pool's thread
     assert_same_updates(one, two, n_one, n_two)
     busy.result()
+    bu._pool().submit(int).result()  # the closed batch's second core has checked in
 
 
 def test_claims_racing_from_both_ends_give_the_one_core_grid():
@@ -239,6 +240,8 @@ def test_the_reset_after_a_batch_reads_nothing_the_caller_may_reuse(monkeypatch)
             assert gate.wait(30)
             return real.reset_sums(*a)
 
+    # an earlier batch's second core may still be resetting its sums: the gate is this one's
+    bu._pool().submit(int).result()
     monkeypatch.setattr(bu, "_tc", GatedReset())
     sums = bu._increment_grids(geometry.shape)
     balanced(moderate_grid(geometry, 1), batch, FixedSplit(len(batch), 10))
