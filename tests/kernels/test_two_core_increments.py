@@ -451,17 +451,16 @@ _SETUP = (
 )
 
 
-def _second_core_does(merge: str, name: str, action: str, from_call: int = 1) -> str:
+def _second_core_does(merge: str, name: str, action: str, when: str = "True") -> str:
     """The start of a script: a two-core batch run once, then ``bu.<name>`` doing
-    ``action`` first when the second core calls it, from its ``from_call``-th call on
-    (``orig`` is the real one, ``a`` its arguments, ``seen`` a list printed by the test)."""
+    ``action`` first when the second core calls it and ``when`` holds (``orig`` is the
+    real one, ``a`` its arguments, ``seen`` a list the test prints)."""
     return (
         f"MERGE = {merge!r}\n" + _SETUP + f"orig = bu.{name}\n"
-        "calls, seen = [0], []\n"
+        "seen = []\n"
         "def patched(*a):\n"
-        "    if threading.current_thread() is not threading.main_thread():\n"
-        "        calls[0] += 1\n"
-        f"        if calls[0] >= {from_call}: {action}\n"
+        f"    if threading.current_thread() is not threading.main_thread() and {when}:\n"
+        f"        {action}\n"
         "    return orig(*a)\n"
         f"bu.{name} = patched\n"
     )
@@ -469,10 +468,11 @@ def _second_core_does(merge: str, name: str, action: str, from_call: int = 1) ->
 
 PART = {"increments": "_claim_part", "composed": "_compose_part"}
 """What the second core calls to apply its beams, by merge."""
-LATER_CALL = {"increments": 2, "composed": 1}
-"""The second core's call of ``PART`` made once it has summed (or composed) a part: with
-the cores taking turns on the script's batch (720 beams, claims of 256), the increments'
-second core claims once, then the caller claims the rest and waits to meet it."""
+SUMMED = {"increments": "a[1][bu._tc.SYNC_COUNT] > 0", "composed": "True"}
+"""When the second core's call of ``PART`` comes once it has summed a part (increments: its
+count in the sync array; composed: its one call). With the cores taking turns on the
+script's batch (720 beams, claims of 256), the increments' second core claims once, then
+the caller claims the rest and waits to meet it."""
 
 INTERRUPT_AT = "threading.Timer({}, lambda: os.kill(os.getpid(), signal.SIGINT)).start()\n"
 
@@ -485,7 +485,7 @@ def test_an_interrupt_while_waiting_for_the_second_core_leaves_no_thread_stuck(m
     # waiting to meet when interrupted)
     phase = "seen.append(int(a[1][bu._tc.SYNC_PHASE]))" if merge == "increments" else "0"
     out = _run_python(
-        _second_core_does(merge, PART[merge], f"time.sleep(0.5); {phase}", LATER_CALL[merge])
+        _second_core_does(merge, PART[merge], f"time.sleep(0.5); {phase}", SUMMED[merge])
         + INTERRUPT_AT.format(0.2)
         + "try:\n    run()\nexcept KeyboardInterrupt:\n    print('interrupted')\n"
         f"bu.{PART[merge]} = orig\nrun()\nprint('next batch done', *seen)\n"
@@ -511,17 +511,13 @@ def test_an_interrupt_during_the_second_cores_merge_waits_for_it_before_raising(
 
 @pytest.mark.parametrize("merge", ["increments", "composed"])
 def test_a_failing_second_core_raises_its_error_here_and_leaves_no_thread_stuck(merge):
-    # increments: it fails holding a summed part (its count of updates is positive)
-    count = "seen.append(int(a[1][bu._tc.SYNC_COUNT]) > 0); " if merge == "increments" else ""
+    # it fails holding a summed (or composed) part
     out = _run_python(
-        _second_core_does(
-            merge, PART[merge], count + "raise MemoryError('second core')", LATER_CALL[merge]
-        )  # fmt: skip
+        _second_core_does(merge, PART[merge], "raise MemoryError('second core')", SUMMED[merge])
         + "try:\n    run()\nexcept MemoryError as e:\n    print('raised', e)\n"
-        f"bu.{PART[merge]} = orig\nrun()\nprint('next batch done', *seen)\n"
+        f"bu.{PART[merge]} = orig\nrun()\nprint('next batch done')\n"
     )
-    summed = ["True"] if merge == "increments" else []
-    assert out.split() == ["raised", "second", "core", "next", "batch", "done", *summed]
+    assert out.split() == ["raised", "second", "core", "next", "batch", "done"]
 
 
 def test_merge_is_checked_and_the_fusion_config_passes_it(monkeypatch):
