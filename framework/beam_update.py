@@ -539,8 +539,10 @@ def _apply_two_cores(args: tuple, beams: BeamBatch, g: GridGeometry, plan: Threa
 
 
 FIRST_CLAIM_WAIT_S = 10.0
-"""How long the second core waits for a claim (the caller's first, or its turn) before it
-claims nothing more."""
+"""How long a core waits to claim before it stops waiting for the other: the second core for
+the caller's first claim or its turn (it then claims nothing more), the caller for its turn
+or the second core's fixed part (it then claims the rest). Counted from the first return of
+a wait, so a claim loop's compile in its first call is not."""
 CLAIM_MIN_BEAMS = 256
 """The smallest share of a batch a core claims at a time (:class:`_Claims`): a kernel call
 costs a few microseconds, 256 beams about 60."""
@@ -555,8 +557,9 @@ class _Claims:
     :data:`CLAIM_MIN_BEAMS` beams is one core's. ``started`` once the second core has
     checked in; ``closed`` when this thread found every beam claimed before it did, or gave
     up (the second core then claims nothing and touches nothing). ``split`` (a split fixed
-    in advance) and ``turns`` (the cores claim in turn, this thread first) make the split
-    the same on every run, for tests."""
+    in advance, ``1 <= split <= n``) and ``turns`` (the cores claim in turn, this thread
+    first) make the split the same on every run, for tests, unless a core waits longer than
+    :data:`FIRST_CLAIM_WAIT_S` for the other (then the claims go on without them)."""
 
     def __init__(
         self, n: int, min_beams: int = CLAIM_MIN_BEAMS, *, split: int = -1, turns: bool = False
@@ -658,7 +661,7 @@ def _second_core_balanced(
         end = _end_args(args, inc, beams, g)
         fs, ks = _scratch(args[5].shape[1], args[10] / g.resolution_m, g.width, g.height)
         own = (inc, _NO_OBSERVED, *args[2:])
-        deadline = time.monotonic() + FIRST_CLAIM_WAIT_S
+        deadline = math.inf  # set by the first wait to claim
         while True:
             st = _claim_part(_k.sums_claim_loop, sync, 1, own, fs, ks, inc)
             if st == _tc.FINISH_DONE:
@@ -666,12 +669,14 @@ def _second_core_balanced(
             if st == _tc.FINISH_ABORTED:
                 return int(sync[_tc.SYNC_COUNT])  # the caller failed or was interrupted
             if st == _tc.CLAIM_AGAIN:
-                deadline = time.monotonic() + FIRST_CLAIM_WAIT_S
+                deadline = math.inf
                 continue
-            if sync[_tc.SYNC_PHASE + 1] == 0 and time.monotonic() > deadline:
-                # waiting to claim: the caller has not claimed for that long (a second
-                # interrupt in its error handling?): claim nothing more; it claims the rest
-                _tc.give_up(sync)
+            if sync[_tc.SYNC_PHASE + 1] == 0:
+                deadline = min(deadline, time.monotonic() + FIRST_CLAIM_WAIT_S)
+                if time.monotonic() > deadline:
+                    # the caller has not claimed for that long (a second interrupt in its
+                    # error handling?): claim nothing more; it claims the rest
+                    _tc.give_up(sync)
             # waiting to meet is not bounded: the caller's last claim may take long; only a
             # second interrupt before it marks the batch aborted (microseconds) could leave
             # this waiting
@@ -696,7 +701,7 @@ def _caller_part(
     """This thread's claim loop (:data:`_k.grid_claim_loop`) called until the batch is done
     (both halves merged: ``FINISH_DONE``) or closed (``FINISH_CLOSED``: the second core never
     started). Raises the second core's error if it failed."""
-    deadline = time.monotonic() + FIRST_CLAIM_WAIT_S
+    deadline = math.inf  # set by the first wait to claim
     while True:
         st = _claim_part(_k.grid_claim_loop, sync, 0, args, fs, ks, inc)
         if st in (_tc.FINISH_DONE, _tc.FINISH_CLOSED):
@@ -704,11 +709,13 @@ def _caller_part(
         if st == _tc.FINISH_ABORTED:
             break
         if st == _tc.CLAIM_AGAIN:
-            deadline = time.monotonic() + FIRST_CLAIM_WAIT_S
-        elif sync[_tc.SYNC_PHASE] == 0 and time.monotonic() > deadline:
-            # waiting for a turn, or for the second core's fixed part (tests' policies): it
-            # has not come for that long (the pool's thread held up?): claim the rest
-            _tc.go_alone(sync)
+            deadline = math.inf
+        elif sync[_tc.SYNC_PHASE] == 0:
+            deadline = min(deadline, time.monotonic() + FIRST_CLAIM_WAIT_S)
+            if time.monotonic() > deadline:
+                # waiting for a turn, or for the second core's fixed part (tests' policies):
+                # it has not come for that long (the pool's thread held up?): claim the rest
+                _tc.go_alone(sync)
         if far.done():  # the second core's task has ended: it failed, or it just finished
             if sync[_tc.SYNC_PHASE] == 0:
                 _tc.go_alone(sync)  # its turn will not come: claim the rest alone

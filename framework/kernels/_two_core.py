@@ -201,7 +201,7 @@ comes first."""
 SYNC_MIN_BEAMS = 16
 SYNC_FIXED_SPLIT = 17
 """``-1``, or a split fixed in advance: the caller claims ``0:split``, the second core
-``split:n`` (tests)."""
+``split:n``, the caller waiting for it to claim (tests)."""
 SYNC_TURN = 18
 """``-1``, or the core whose turn it is to claim: the cores claim in turn, each claim its
 own call of the claim loop (tests and diagnostics: the same split on every run)."""
@@ -227,7 +227,8 @@ STATE_CLOSED = 2
 CLAIM_NONE = -1
 """:func:`claim`'s ``(b0, b1)`` when no beam is left to claim."""
 CLAIM_WAIT = -2
-"""... when this core must wait: for the caller's first claim, or for its turn."""
+"""... when this core must wait: for the caller's first claim, for its turn, or (the caller,
+fixed split) for the second core to claim its part."""
 _LOW32 = (1 << 32) - 1
 MAX_CLAIM_BEAMS = 1 << 31
 """Batches of fewer beams than this (``lo`` and ``hi`` are packed in 32 bits each)."""
@@ -239,6 +240,8 @@ def new_sync(n: int, min_beams: int, split: int = -1, turns: bool = False) -> np
     :data:`SYNC_TURN`)."""
     if not 0 <= n < MAX_CLAIM_BEAMS:
         raise ValueError(f"a two-core batch holds fewer than {MAX_CLAIM_BEAMS} beams, got {n}")
+    if split != -1 and not 1 <= split <= n:
+        raise ValueError(f"a fixed split lies in 1..{n} (the caller's part not empty): {split}")
     sync = np.zeros(SYNC_SIZE, np.int64)
     sync[SYNC_CLAIMS] = n << 32
     sync[SYNC_MIN_BEAMS] = max(1, min_beams)

@@ -37,6 +37,14 @@ UNCLAMPED = 1e-12
 """Grid clamps (P) far outside what these batches reach (log-odds +-27.6)."""
 
 
+@pytest.fixture(autouse=True, scope="module")
+def _claim_loops_compiled():
+    """The claim loops compiled (or loaded) before any test: a compile inside a batch's
+    first claim (tens of seconds on an empty cache) outlasts FIRST_CLAIM_WAIT_S, and a core
+    then claims without the other, so a fixed split or turns would not hold."""
+    bu.warm_up("center_point", "bayes", threads=2, merge="increments")
+
+
 def unclamped_batch(seed: int, n: int, geometry: GridGeometry, shared: bool):
     """:func:`random_batch` with every window of at least two bins and every bin's mass at
     least 2 %: each cell probability then lies strictly inside (0, 1), so its log-odds
@@ -169,7 +177,10 @@ def test_a_second_core_that_gives_up_waiting_loses_no_beam(monkeypatch, policy):
     def late(loop, sync, side, *a):
         if threading.current_thread() is threading.main_thread() and not first:
             first.append(sync)
-            time.sleep(0.3)
+            deadline = time.monotonic() + 30
+            while sync[_tc.SYNC_GAVE_UP] == 0:  # until the second core has given up
+                assert time.monotonic() < deadline, "the second core never gave up"
+                time.sleep(1e-3)
         return claim_part(loop, sync, side, *a)
 
     monkeypatch.setattr(bu, "_claim_part", late)
@@ -184,12 +195,15 @@ def test_a_held_up_second_core_leaves_this_one_to_claim_alone(monkeypatch, polic
     # the pool's thread is busy when the batch starts: this thread, waiting for the second
     # core's part (fixed split) or turn, claims the rest alone after FIRST_CLAIM_WAIT_S
     batch, grid, one, n_one, claims = _waiting_case(monkeypatch, policy)
-    busy = bu._pool().submit(time.sleep, 0.5)
+    gate = threading.Event()
+    busy = bu._pool().submit(gate.wait, 30)
     two = grid.copy()
-    n_two = balanced(two, batch, claims)
-    assert not busy.done()  # this thread did not wait for the pool's thread
+    try:
+        n_two = balanced(two, batch, claims)
+        assert not busy.done()  # this thread did not wait for the pool's thread
+    finally:
+        gate.set()
     assert_same_updates(one, two, n_one, n_two)
-    busy.result()
     bu._pool().submit(int).result()  # the closed batch's second core has checked in
 
 
@@ -383,10 +397,10 @@ def test_a_caller_failing_after_the_second_core_summed_its_part_merges_nothing(m
             calls["main"] += 1
             syncs.append(sync)
             if calls["main"] == 2:
-                # this thread's second claim, once the second core has taken its turn
+                # this thread's second claim, once the second core has summed its first
                 deadline = time.monotonic() + 30
-                while sync[_tc.SYNC_TURN] == 1:
-                    assert time.monotonic() < deadline, "the second core never claimed"
+                while sync[_tc.SYNC_COUNT] == 0:
+                    assert time.monotonic() < deadline, "the second core never summed"
                     time.sleep(1e-3)
                 raise KeyboardInterrupt
         else:
