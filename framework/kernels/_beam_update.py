@@ -481,8 +481,7 @@ def _make_batch_kernel(stamp, sums):
         summed increments instead (``bayes`` only, ``MODE_SUM``, started at ``-0.0``;
         unclamped: ``lmin``/``lmax`` are not used), to be added to a grid by
         :func:`._two_core.merge_increments`; its ``observed`` is not used (pass an empty
-        one). Returns -1 (nothing done) for sums
-        with ``thesis``."""
+        one). Returns -1 (nothing done) for sums with ``thesis``."""
         if stamp < 0:
             return -1
         if sums:
