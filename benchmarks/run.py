@@ -20,6 +20,7 @@ HERE = Path(__file__).resolve().parent
 BENCHMARKS = [
     "bench_kernels",
     "bench_bresenham",
+    "bench_kernel_floor",
     "bench_octomap",
     "bench_ir_decoder",
     "bench_odometry",
