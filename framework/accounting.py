@@ -13,7 +13,8 @@ item 1), per source, in two units that are checked, and a third that is reported
       produced = delivered + dropped[observations] + pending           (per source)
 
 - **rays**, at the fusion: every ray of every view handed to ``integrate`` is fused or
-  dropped with a ray-unit reason (``no_return``, ``invalid_range``, ``no_sensor_model``)::
+  dropped with a ray-unit reason (``no_return``, ``invalid_range``, ``invalid_geometry``,
+  ``no_sensor_model``)::
 
       rays handed to the fusion = rays fused + dropped[rays]           (per source)
 

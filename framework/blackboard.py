@@ -67,7 +67,8 @@ REASON_UNITS: dict[str, str] = {
         "zero_stamp", "future_stamp",
     )},
     # rays of a sensor view handed to the fusion
-    **{r: UNIT_RAYS for r in ("no_return", "invalid_range", "no_sensor_model")},
+    **{r: UNIT_RAYS for r in ("no_return", "invalid_range", "invalid_geometry",
+                              "no_sensor_model")},
 }  # fmt: skip
 """The unit each framework drop reason counts in; any other reason (a sensor's own:
 ``no_echo``, ``scan_failed``, ``counter_jump``, ...) counts readings unless ``add`` names

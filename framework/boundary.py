@@ -6,10 +6,13 @@ sensor's name (:mod:`framework.accounting`), then, first match wins:
 
 - ``invalid_observation`` (wrong type or shape, rejected with the sensor's name): the return
   value is not a list or tuple (counted as one item); an item is not a ``(str, Observation)``
-  pair; the observation's ``source`` is not the sensor's name; a ``RangeObservation`` whose
-  arrays are not ``origins_m (n, 2)``, ``angles_rad``, ``ranges_m``, ``valid`` ``(n,)`` with
-  ``valid`` boolean; a ``RawReading`` whose ``values`` are not a 1-D array; a
-  ``PoseObservation`` whose covariance is not ``None`` or 3x3.
+  pair; the observation's ``source`` is not the sensor's name; an observation of another
+  class on one of the framework's own topics (``range``: ``RangeObservation``, ``pose``:
+  ``PoseObservation``, ``raw``: ``RawReading``); a ``RangeObservation`` whose arrays are not
+  ``origins_m (n, 2)``, ``angles_rad``, ``ranges_m``, ``valid`` ``(n,)``, the first three
+  numbers (integer or float) and ``valid`` boolean; a ``RawReading`` whose ``values`` are
+  not a 1-D array of numbers (or booleans); a ``PoseObservation`` whose covariance is not
+  ``None`` or 3x3.
 - ``invalid_value``: the stamp is not an integer (a float, a bool); a pose or a pose
   covariance that is not finite.
 
@@ -39,8 +42,16 @@ import numpy as np
 from framework.accounting import Ledger
 from framework.blackboard import DropCounter
 from framework.observations import Observation, PoseObservation, RangeObservation, RawReading
+from framework.sensors import TOPIC_POSE, TOPIC_RANGE, TOPIC_RAW
 
 Posting = tuple[str, Observation]
+TOPIC_CLASSES: dict[str, type[Observation]] = {
+    TOPIC_RANGE: RangeObservation,
+    TOPIC_POSE: PoseObservation,
+    TOPIC_RAW: RawReading,
+}
+"""The class an observation on each of the framework's own topics must have."""
+_NUMBERS = "iuf"  # numpy dtype kinds of integers and floats
 Report = Callable[[str, str, str], None]  # (level, sensor, message)
 
 
@@ -64,9 +75,15 @@ def _shape_error(obs: Observation) -> str | None:
             )
         if obs.valid.dtype != np.bool_:
             return f"valid must be boolean, got {obs.valid.dtype}"
+        for name, a in (("origins_m", obs.origins_m), ("angles_rad", obs.angles_rad),
+                        ("ranges_m", obs.ranges_m)):  # fmt: skip
+            if a.dtype.kind not in _NUMBERS:
+                return f"{name} must hold numbers, got dtype {a.dtype}"
     elif isinstance(obs, RawReading):
         if not isinstance(obs.values, np.ndarray) or obs.values.ndim != 1:
             return "raw values must be a 1-D numpy array"
+        if obs.values.dtype.kind not in "b" + _NUMBERS:
+            return f"raw values must be numbers, got dtype {obs.values.dtype}"
     elif isinstance(obs, PoseObservation):
         cov = obs.covariance
         if cov is not None and np.shape(cov) != (3, 3):
@@ -169,6 +186,11 @@ class Boundary:
             )
         if obs.source != sensor:
             return "invalid_observation", f"observation's source is {obs.source!r}"
+        wanted = TOPIC_CLASSES.get(topic)
+        if wanted is not None and not isinstance(obs, wanted):
+            return "invalid_observation", (
+                f"a {type(obs).__name__} on topic {topic!r}, which takes {wanted.__name__}"
+            )
         why = _value_error(obs)
         if why is not None:
             return "invalid_value", why

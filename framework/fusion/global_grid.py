@@ -30,8 +30,10 @@ def register_view(obs: RangeObservation, pose: Pose2D) -> tuple[np.ndarray, np.n
 
 def usable_beams(obs: RangeObservation, drops: DropCounter) -> tuple[np.ndarray, np.ndarray]:
     """``(valid, ranges_m)`` of a view: the beams to fuse, and the ranges as float64. Beams
-    without a return, and ranges that are NaN, infinite or negative (a sensor's bug must
-    neither reach the grid nor stop the run), are left out and counted in ``drops``."""
+    without a return, ranges that are NaN, infinite or negative, and beams whose origin or
+    angle is not finite (a sensor's bug must neither reach the grid nor stop the run) are
+    left out and counted in ``drops`` (``no_return``, ``invalid_range``,
+    ``invalid_geometry``, in that order of precedence)."""
     valid = np.asarray(obs.valid, dtype=bool)
     if not valid.all():
         drops.add(obs.source, "no_return", int((~valid).sum()))
@@ -39,6 +41,13 @@ def usable_beams(obs: RangeObservation, drops: DropCounter) -> tuple[np.ndarray,
     bad = valid & ~(np.isfinite(ranges) & (ranges >= 0.0))
     if bad.any():
         drops.add(obs.source, "invalid_range", int(bad.sum()))
+        valid = valid & ~bad
+    placed = np.isfinite(np.asarray(obs.angles_rad, dtype=np.float64)) & np.isfinite(
+        np.asarray(obs.origins_m, dtype=np.float64)
+    ).all(axis=1)
+    bad = valid & ~placed
+    if bad.any():
+        drops.add(obs.source, "invalid_geometry", int(bad.sum()))
         valid = valid & ~bad
     return valid, ranges
 

@@ -33,7 +33,8 @@ from tests.line_vehicle import LineVehicle
 
 FAULTS = Literal[
     "none", "raise", "silent", "backwards", "duplicate", "future", "zero", "wrong_type",
-    "bad_shape", "wrong_source", "float_stamp", "slow", "stuck", "hang",
+    "bad_shape", "wrong_source", "float_stamp", "slow", "stuck", "hang", "text_ranges",
+    "raw_on_range", "text_raw", "nan_angle", "nan_origin",
 ]  # fmt: skip
 RELEASE_HANG = threading.Event()  # a "hang" poll blocks until the test sets it
 
@@ -89,6 +90,23 @@ class FaultySensor(LogicalSensor):
             return [*out, (TOPIC_RANGE, self._view(stamp_ns))]
         if f == "wrong_type":
             return {"range": self._view(stamp_ns)}
+        if f == "text_ranges":  # numbers as text: an object array
+            v = self._view(stamp_ns)
+            text = np.array(["x"], dtype=object)
+            bad = RangeObservation(stamp_ns, self.name, v.origins_m, v.angles_rad, text, v.valid)
+            return [*out, (TOPIC_RANGE, bad)]
+        if f == "raw_on_range":  # a raw reading posted on the range topic
+            return [*out, (TOPIC_RANGE, RawReading(stamp_ns, self.name, np.ones(2)))]
+        if f == "text_raw":  # the raw reading's values as text, the view sound
+            raw_text = RawReading(stamp_ns, self.name, np.array(["12", "x"]))
+            return [(TOPIC_RAW, raw_text), (TOPIC_RANGE, self._view(stamp_ns))]
+        if f in ("nan_angle", "nan_origin"):  # one beam of two placed nowhere
+            origins = np.zeros((2, 2))
+            angles = np.zeros(2)
+            (angles if f == "nan_angle" else origins[1])[-1] = np.nan
+            view = RangeObservation(stamp_ns, self.name, origins, angles, np.ones(2),
+                                    np.ones(2, bool))  # fmt: skip
+            return [*out, (TOPIC_RANGE, view)]
         stamp = {
             "backwards": stamp_ns - 3 * period // 2, "future": stamp_ns + 10**10, "zero": 0,
             "float_stamp": float(stamp_ns),
@@ -178,6 +196,8 @@ def assert_good_sensor_ran(runner: Runner) -> None:
         ("bad_shape", "invalid_observation"),
         ("wrong_source", "invalid_observation"),
         ("float_stamp", "invalid_value"),
+        ("text_ranges", "invalid_observation"),
+        ("raw_on_range", "invalid_observation"),
     ],
 )
 @pytest.mark.parametrize("seed", [0, 1])
@@ -210,6 +230,35 @@ def test_each_bad_observation_is_dropped_once_with_its_reason(
                 expected += stamp < newest
                 newest = max(newest, stamp)
         assert s.accounting["time_faults"]["f"][key] == expected
+
+
+def test_a_raw_reading_of_text_is_dropped_and_the_view_beside_it_fused(fault_plugins, tmp_path):
+    runner = make_runner(fault_plugins, tmp_path, "fault: text_raw, p: 0.4, from_s: 0.3")
+    s = runner.run()
+    n = len(injected(runner))
+    assert 0 < n < 17
+    assert runner.asm.drops.by_source().get("f") == {"invalid_observation": n}
+    assert len(fused_from(runner, "f")) == 20
+    assert s.accounting["observations"]["f"]["dropped"] == n
+    assert s.accounting["balanced"]
+    assert sum(1 for e in s.events if "sensor 'f': invalid_observation rejected" in e) == 1
+
+
+@pytest.mark.parametrize("fault", ["nan_angle", "nan_origin"])
+def test_a_beam_placed_nowhere_is_dropped_and_the_rest_of_its_view_fused(
+    fault_plugins, tmp_path, fault
+):
+    # a beam whose angle or origin is NaN used to stop the run in BeamBatch's check
+    runner = make_runner(fault_plugins, tmp_path, f"fault: {fault}, p: 0.4, from_s: 0.3")
+    s = runner.run()
+    n = len(injected(runner))
+    assert 0 < n < 17
+    assert runner.asm.drops.by_source().get("f") == {"invalid_geometry": n}
+    assert len(fused_from(runner, "f")) == 20  # every view, each without its bad beam
+    # one beam a sound view, two (one bad) a faulty one
+    assert s.accounting["rays"]["f"] == {"handed": 20 + n, "fused": 20, "dropped": n}
+    assert s.accounting["balanced"]
+    assert_good_sensor_ran(runner)
 
 
 def test_backwards_stamps_within_the_latency_window_are_reordered_not_dropped(
