@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from framework.blackboard import DropCounter
+from framework.config.errors import ConfigError
 from framework.config.paths import PathNotAllowed, PathPolicy
 from framework.config.pipeline import PipelineBase
 from framework.decisions import DecisionRule
@@ -72,7 +73,10 @@ def assemble(
             world_path = policy.resolve(config.world, "world")
         except PathNotAllowed as exc:
             raise AssemblyError(str(exc)) from exc
-        world = load_world(world_path)
+        try:
+            world = load_world(world_path)
+        except (ConfigError, OSError, ValueError) as exc:  # its own file:line:col, or the OS's
+            raise AssemblyError(f"world: {exc}") from exc
     vehicle = registry.vehicles.get(config.vehicle.kind)(config.vehicle)  # type: ignore[attr-defined]
     if world is not None:
         vehicle.bind_world(world)
@@ -123,14 +127,19 @@ def _build_sensors(
             vehicle=vehicle,
             seed=zlib.crc32(f"{config.run.seed}/{scfg.name}".encode()),
         )
+        sensor = None
         try:
             sensor = registry.sensors.get(scfg.kind)(scfg, context)
-        except (ValueError, OSError) as exc:
-            for s in sensors:
+            model = sensor.sensor_model()
+        except Exception as exc:  # a bad file it reads (ConfigError) or a plugin's own bug
+            for s in [*sensors, *([] if sensor is None else [sensor])]:
                 s.close()
-            raise AssemblyError(f"sensors.{i} ({scfg.name!r}, kind {scfg.kind!r}): {exc}") from exc
+            what = "" if isinstance(exc, ConfigError | OSError | ValueError) else (
+                f"{type(exc).__name__} in its plugin: ")  # fmt: skip
+            raise AssemblyError(
+                f"sensors.{i} ({scfg.name!r}, kind {scfg.kind!r}): {what}{exc}"
+            ) from exc
         sensors.append(sensor)
-        model = sensor.sensor_model()
         if model is not None:
             models[sensor.name] = model
     return sensors, models

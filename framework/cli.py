@@ -54,8 +54,28 @@ def _paths(args: argparse.Namespace) -> PathPolicy:
     return PathPolicy.for_config(Path(args.pipeline), confine=not args.allow_outside_paths)
 
 
+def _output_problem(flag: str, path: str | None, folder: bool) -> str | None:
+    """Why ``path`` (``flag``'s value) cannot take a run's output, a file or (``folder``) a
+    folder of files, or None; checked before the run, so that a typo costs no run."""
+    if path is None:
+        return None
+    p = Path(path)
+    if folder and p.exists() and not p.is_dir():
+        return f"{flag} {p}: exists and is not a folder"
+    if not folder and p.is_dir():
+        return f"{flag} {p}: is a folder, not a file"
+    # the nearest existing ancestor must be a folder (the run creates the rest)
+    up = p if folder else p.parent
+    while not up.exists() and up != up.parent:
+        up = up.parent
+    if not up.is_dir():
+        return f"{flag} {p}: {up} is not a folder"
+    return None
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     from framework.assembly import AssemblyError, assemble
+    from framework.config.errors import ConfigError
     from framework.outputs import write_pngs
     from framework.recording import Recorder
     from framework.recording_checkpoints import parts_dir
@@ -66,6 +86,11 @@ def cmd_run(args: argparse.Namespace) -> int:
     config = _read_config(args.pipeline, plugins)
     if config is None:
         return 2
+    for problem in (_output_problem("--json", args.json, False),
+                    _output_problem("--png", args.png, True)):  # fmt: skip
+        if problem is not None:
+            print(f"gridfuse run: {problem}", file=sys.stderr)
+            return 2
     rrd = None if args.no_record else Path(args.rrd or Path("runs") / f"{config.name}.rrd")
     if rrd is not None and not args.overwrite:
         for existing in (rrd, parts_dir(rrd)):
@@ -74,7 +99,7 @@ def cmd_run(args: argparse.Namespace) -> int:
                 return 2
     try:
         asm = assemble(config, plugins.registry, Path(args.pipeline), paths=_paths(args))
-    except (AssemblyError, OSError, ValueError) as exc:
+    except (AssemblyError, ConfigError, OSError, ValueError) as exc:
         print(f"{args.pipeline}: {exc}", file=sys.stderr)
         return 2
     try:
@@ -116,18 +141,27 @@ def cmd_run(args: argparse.Namespace) -> int:
     )
     if rrd is not None:
         print(f"recording        {rrd}  (open with: .venv/bin/rerun {rrd})")
+    failed = False  # an output that could not be written: the others still are
     if args.json:
-        summary.write_json(args.json)
+        try:
+            summary.write_json(args.json)
+        except OSError as exc:
+            print(f"gridfuse run: --json: {exc}", file=sys.stderr)
+            failed = True
     if args.png:
-        for p in write_pngs(asm, Path(args.png)):
-            print(f"png              {p}")
+        try:
+            for p in write_pngs(asm, Path(args.png)):
+                print(f"png              {p}")
+        except OSError as exc:
+            print(f"gridfuse run: --png: {exc}", file=sys.stderr)
+            failed = True
     if runner.stop.is_set():
         _report_interrupt(rrd, recorder.write_error)
         return 130
     if recorder.write_error:  # e.g. the disk filled up: the map is done, the recording is not
         print(f"gridfuse run: {recorder.write_error}", file=sys.stderr)
         return 1
-    return 0
+    return 1 if failed else 0
 
 
 def cmd_plugins(args: argparse.Namespace) -> int:

@@ -13,6 +13,12 @@ import numpy as np
 from framework.geometry import Pose2D
 
 NS_PER_S = 1_000_000_000
+MIN_PERIOD_S = 1e-6
+"""Shortest sampling period a config may give, s. The scheduler steps in integer ns, so a
+period that rounds to 0 ns would poll its sensor at one stamp for ever."""
+MAX_TIME_S = 1e9
+"""Longest time a config may give, s (about 32 years): every stamp, sum of stamps and
+period stays a finite float and far inside int64 nanoseconds."""
 
 
 def seconds_to_ns(t_s: float) -> int:

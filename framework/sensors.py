@@ -19,12 +19,12 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from framework.blackboard import DropCounter
 from framework.config.paths import PathPolicy
 from framework.geometry import Pose2D
-from framework.observations import Observation, seconds_to_ns
+from framework.observations import MAX_TIME_S, MIN_PERIOD_S, Observation, seconds_to_ns
 from framework.sensor_models import RangeSensorModel
 
 if TYPE_CHECKING:
@@ -41,7 +41,8 @@ class SensorHealthConfig(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
     expected_period_s: float | None = Field(
         None,
-        gt=0,
+        ge=MIN_PERIOD_S,
+        le=MAX_TIME_S,
         description="Expected time between its observations, s; null: period_s "
         "(a consumer without one is not watched for staleness).",
     )
@@ -55,7 +56,7 @@ class SensorHealthConfig(BaseModel):
         "ones before are left out of the fusion).",
     )
     poll_budget_s: float | None = Field(
-        None, gt=0, description="Time one poll may take, s; null: period_s."
+        None, gt=0, le=MAX_TIME_S, description="Time one poll may take, s; null: period_s."
     )
     max_failures: int = Field(
         3, ge=1, description="Disabled after this many raised polls/consumes in a row."
@@ -77,12 +78,25 @@ class SensorConfig(BaseModel):
         pattern=r"^[A-Za-z][A-Za-z0-9_]*$", description="Unique sensor name (entity paths)."
     )
     period_s: float | None = Field(
-        None, gt=0, description="Sampling period in seconds (None: only consumes topics)."
+        None,
+        gt=0,
+        description="Sampling period in seconds, 1 us to 1e9 s (None: only consumes topics).",
     )
-    phase_s: float = Field(0.0, ge=0, description="Time of the first sample, seconds.")
+    phase_s: float = Field(
+        0.0, ge=0, le=MAX_TIME_S, description="Time of the first sample, seconds."
+    )
     health: SensorHealthConfig = Field(
         default_factory=SensorHealthConfig, description="Expected rate, budget, fault limits."
     )
+
+    @field_validator("period_s")
+    @classmethod
+    def _period_in_range(cls, v: float | None) -> float | None:
+        """``period_s`` in ``[MIN_PERIOD_S, MAX_TIME_S]``: a validator, not field bounds, so
+        that it also holds where a plugin's config redeclares the field with its default."""
+        if v is not None and not MIN_PERIOD_S <= v <= MAX_TIME_S:
+            raise ValueError(f"must lie in [{MIN_PERIOD_S:g}, {MAX_TIME_S:g}] s, got {v:g}")
+        return v
 
 
 @dataclass

@@ -9,6 +9,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, create_model, model_validator
 
+from framework.observations import MAX_TIME_S
 from framework.registry import Registry
 
 STRICT = ConfigDict(extra="forbid", allow_inf_nan=False)
@@ -39,7 +40,9 @@ class GridConfig(BaseModel):
 
 class RunConfig(BaseModel):
     model_config = STRICT
-    duration_s: float = Field(gt=0, description="Simulated time to run, seconds: [0, duration).")
+    duration_s: float = Field(
+        gt=0, le=MAX_TIME_S, description="Simulated time to run, seconds: [0, duration)."
+    )
     clock: Literal["simulated", "wall"] = Field(
         "simulated", description="simulated: as fast as possible; wall: paced to real time."
     )
@@ -47,12 +50,16 @@ class RunConfig(BaseModel):
     latency_s: float = Field(
         0.0,
         ge=0,
+        le=MAX_TIME_S,
         description="Reorder window of the blackboard: observations are held this "
         "long so late arrivals can be put back in stamp order.",
     )
     max_buffer: int = Field(10_000, gt=0, description="Bound of each blackboard topic buffer.")
     pose_hold_s: float = Field(
-        0.0, ge=0, description="How far past the last pose sample a stamp may be registered."
+        0.0,
+        ge=0,
+        le=MAX_TIME_S,
+        description="How far past the last pose sample a stamp may be registered.",
     )
 
 
@@ -98,7 +105,9 @@ class RecordingConfig(BaseModel):
 class SnapshotConfig(BaseModel):
     model_config = STRICT
     label: str = Field(description="Name in the summary, e.g. '2 turns'.")
-    at_s: float = Field(gt=0, description="Evaluated on everything stamped before this time, s.")
+    at_s: float = Field(
+        gt=0, le=MAX_TIME_S, description="Evaluated on everything stamped before this time, s."
+    )
 
 
 class RadialProfileConfig(BaseModel):

@@ -70,6 +70,21 @@ CASES = {
         "sensors.1.noise_sigma_m",
         "finite",
     ),
+    # a period that rounds to 0 ns polled one stamp for ever; 1e300 s overflowed to inf ns
+    "period too short": (
+        "period_s: 0.01             # 72",
+        "period_s: 1.0e-12             # 72",
+        "1.0e-12",
+        "sensors.1.period_s",
+        "must lie in [1e-06, 1e+09] s",
+    ),
+    "time too long": (
+        "duration_s: 7.2",
+        "duration_s: 1.0e+300",
+        "1.0e+300",
+        "run.duration_s",
+        "less than or equal to 1000000000",
+    ),
     "python tag": (
         "seed: 0",
         "seed: !!python/object/apply:os.system ['true']",
@@ -153,3 +168,32 @@ def test_run_writes_json_png_and_recording(tmp_path, capsys):
     assert {"2 turns", "10 turns"} <= set(snaps)
     assert rrd.stat().st_size > 0
     assert {p.name for p in png.iterdir()} == {"cylinder_probability.png", "cylinder_decision.png"}
+
+
+def test_a_bad_world_file_is_a_located_error_not_a_traceback(tmp_path, capsys):
+    path, _ = bad_copy(tmp_path, "kind: ir_rotary", "kind: ir_rotary")
+    world = tmp_path / "worlds" / "cylinder.yaml"
+    text = world.read_text().replace("radius_m: 1.0", "radius_m: -1.0")
+    world.write_text(text)
+    assert main(["run", str(path), "--no-record"]) == 2
+    err = capsys.readouterr().err
+    line, col = position_of(text, "-1.0")
+    assert f"world: {world}:{line}:{col}: obstacles.0.radius_m: " in err, err
+    world.unlink()
+    assert main(["run", str(path), "--no-record"]) == 2
+    assert "world: " in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("flag", ["--json", "--png"])
+def test_an_output_path_that_cannot_be_written_is_refused_before_the_run(flag, tmp_path, capsys):
+    # a --json folder or a --png file used to fail with a traceback after the whole run
+    target = tmp_path / "taken"
+    if flag == "--json":
+        target.mkdir()
+    else:
+        target.write_text("a file")
+    rrd = tmp_path / "c.rrd"
+    argv = ["run", str(PIPELINES / "cylinder.yaml"), "--rrd", str(rrd), flag, str(target)]
+    assert main(argv) == 2
+    assert f"gridfuse run: {flag} {target}: " in capsys.readouterr().err
+    assert not rrd.exists()  # nothing ran

@@ -16,7 +16,7 @@ import pytest
 from pydantic import Field
 
 from framework.accounting import AccountingError
-from framework.assembly import assemble
+from framework.assembly import AssemblyError, assemble
 from framework.clock import WallClock
 from framework.config.pipeline import load_pipeline
 from framework.fusion.base import FusionStep
@@ -34,7 +34,7 @@ from tests.line_vehicle import LineVehicle
 FAULTS = Literal[
     "none", "raise", "silent", "backwards", "duplicate", "future", "zero", "wrong_type",
     "bad_shape", "wrong_source", "float_stamp", "slow", "stuck", "hang", "text_ranges",
-    "raw_on_range", "text_raw", "nan_angle", "nan_origin",
+    "raw_on_range", "text_raw", "nan_angle", "nan_origin", "init_raise",
 ]  # fmt: skip
 RELEASE_HANG = threading.Event()  # a "hang" poll blocks until the test sets it
 
@@ -56,6 +56,8 @@ class FaultySensor(LogicalSensor):
 
     def __init__(self, config: FaultyConfig, context: Any) -> None:
         super().__init__(config, context)
+        if config.fault == "init_raise":
+            raise RuntimeError("injected fault in the constructor")
         self._model = build_sensor_model(config.model, context.grid_resolution_m)
         self.injected: list[int] = []
         self._cost = 0
@@ -259,6 +261,13 @@ def test_a_beam_placed_nowhere_is_dropped_and_the_rest_of_its_view_fused(
     assert s.accounting["rays"]["f"] == {"handed": 20 + n, "fused": 20, "dropped": n}
     assert s.accounting["balanced"]
     assert_good_sensor_ran(runner)
+
+
+def test_a_sensor_whose_constructor_raises_is_named_in_the_assembly_error(fault_plugins, tmp_path):
+    with pytest.raises(AssemblyError, match=(
+        r"^sensors\.2 \('f', kind 'test_faulty'\): RuntimeError in its plugin: injected "
+        "fault in the constructor$")):  # fmt: skip
+        make_runner(fault_plugins, tmp_path, "fault: init_raise")
 
 
 def test_backwards_stamps_within_the_latency_window_are_reordered_not_dropped(
