@@ -176,7 +176,22 @@ def _default_decision(registry: Registry) -> Any:
 
 
 def load_pipeline(path: str | Path, registry: Registry) -> PipelineBase:
-    """Read and validate a pipeline file; raises ``ConfigError`` with FILE:LINE:COL issues."""
-    from framework.config.loader import load
+    """Read and validate a pipeline file; raises ``ConfigError`` with FILE:LINE:COL issues,
+    among them every field that names a sensor the pipeline does not have
+    (:mod:`framework.config.references`)."""
+    from framework.config.errors import ConfigError, ConfigIssue
+    from framework.config.loader import validate
+    from framework.config.references import unknown_references
+    from framework.config.yaml_source import read_yaml
 
-    return load(pipeline_model(registry), path)  # type: ignore[return-value]
+    doc = read_yaml(path)
+    config = validate(pipeline_model(registry), doc)
+    names = [s.name for s in getattr(config, "sensors", [])]
+    issues = []
+    for loc, message in unknown_references(config, names):
+        where = doc.locate(loc)
+        dotted = ".".join(str(part) for part in where.path)
+        issues.append(ConfigIssue(str(doc.path), where.line, where.column, dotted, message))
+    if issues:
+        raise ConfigError(issues)
+    return config

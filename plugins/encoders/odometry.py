@@ -65,6 +65,7 @@ import numpy as np
 from numba import njit
 from pydantic import Field
 
+from framework.config.references import SENSOR_REFERENCE
 from framework.geometry import Pose2D
 from framework.observations import Observation, make_pose_observation
 from framework.sensors import TOPIC_POSE, LogicalSensor, Posting, SensorConfig, SensorContext
@@ -295,10 +296,14 @@ def _wheel_sample(
 class OdometryConfig(SensorConfig):
     kind: Literal["odometry"] = Field(description="Dead reckoning from wheel + steering.")
     wheel_source: str | None = Field(
-        None, description="Name of the wheel_encoder to use (None: the first one heard)."
+        None,
+        description="Name of the wheel_encoder to use (None: the first one heard).",
+        json_schema_extra=SENSOR_REFERENCE,
     )
     steering_source: str | None = Field(
-        None, description="Name of the steering_pot to use (None: the first one heard)."
+        None,
+        description="Name of the steering_pot to use (None: the first one heard).",
+        json_schema_extra=SENSOR_REFERENCE,
     )
     wheel_diameter_m: float = Field(
         DEFAULT_WHEEL_DIAMETER_M, gt=0, description="Encoded wheel's diameter, metres."

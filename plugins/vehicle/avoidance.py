@@ -35,6 +35,7 @@ from collections.abc import Callable
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
+from framework.config.references import SENSOR_REFERENCE
 from framework.geometry import Pose2D
 from framework.observations import RangeObservation
 from framework.vehicles import VehicleState
@@ -48,7 +49,11 @@ class AvoidanceConfig(BaseModel):
     """``vehicle.avoidance``: the reflex on the range sensor (module doc)."""
 
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
-    sensor: str = Field("ir", description="Name of the range sensor whose views it acts on.")
+    sensor: str = Field(
+        "ir",
+        description="Name of the range sensor whose views it acts on.",
+        json_schema_extra=SENSOR_REFERENCE,
+    )
     margin_m: float = Field(
         0.15, ge=0, description="Clearance kept between the footprint and a reading, metres."
     )

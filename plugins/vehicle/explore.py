@@ -39,6 +39,7 @@ from typing import Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
+from framework.config.references import SENSOR_REFERENCE
 from framework.decisions import OCCUPIED
 from framework.geometry import Pose2D, wrap_angle
 from framework.grid import GridGeometry
@@ -71,7 +72,11 @@ REACTION_S = 0.05  # the map guard's latency allowance, as the reflex's default
 class ExploreRouteConfig(BaseModel):
     model_config = _STRICT
     kind: Literal["explore"] = Field(description="Frontier-based exploration (issue 9).")
-    sensor: str = Field("ir", description="Replan whenever a new view of this sensor arrived.")
+    sensor: str = Field(
+        "ir",
+        description="Replan whenever a new view of this sensor arrived.",
+        json_schema_extra=SENSOR_REFERENCE,
+    )
     speed_m_s: float = Field(0.3, gt=0, description="Wanted speed (nearest Speed level), m/s.")
     lookahead_m: float = Field(0.8, gt=0, description="Pure-pursuit look-ahead, metres.")
     bounds_m: tuple[float, float, float, float] | None = Field(

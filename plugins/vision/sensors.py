@@ -24,6 +24,7 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from framework.config.references import SENSOR_REFERENCE
 from framework.observations import Observation, PoseObservation, RangeObservation
 from framework.sensor_model_config import SensorModelConfig, build_sensor_model
 from framework.sensor_models import RangeSensorModel
@@ -139,7 +140,10 @@ class CompositeConfig(BaseModel):
 
 class StructuredLightRangeConfig(SensorConfig):
     kind: Literal["structured_light"] = Field(description="Stripes -> ranges (3.4.1).")
-    camera: str = Field(description="Name of the sl_camera sensor whose frames it reads.")
+    camera: str = Field(
+        description="Name of the sl_camera sensor whose frames it reads.",
+        json_schema_extra=SENSOR_REFERENCE,
+    )
     rig: str | None = Field(None, description="Rig YAML (as the camera's); null: default.")
     detector: DetectorConfig = Field(default_factory=DetectorConfig, description="Detector.")
     max_range_m: float = Field(5.0, gt=0, description="Readings beyond are dropped, m.")

@@ -197,3 +197,31 @@ def test_an_output_path_that_cannot_be_written_is_refused_before_the_run(flag, t
     assert main(argv) == 2
     assert f"gridfuse run: {flag} {target}: " in capsys.readouterr().err
     assert not rrd.exists()  # nothing ran
+
+
+@pytest.mark.parametrize(
+    "old, new, needle, dotted",
+    [
+        ("    camera: cam\n", "    camera: camm\n", "camm", "camera"),
+        (
+            "{name: odo, kind: odometry, start: true_pose}",
+            "{name: odo, kind: odometry, start: true_pose, wheel_source: wheell}",
+            "wheell",
+            "wheel_source",
+        ),  # fmt: skip
+    ],
+)
+def test_a_field_naming_a_sensor_the_pipeline_lacks_is_a_located_error(
+    old, new, needle, dotted, tmp_path, capsys
+):
+    # a misspelt name used to run to the end with that sensor (or the odometry) idle
+    text = (PIPELINES / "room_vision.yaml").read_text()
+    assert old in text
+    text = text.replace(old, new, 1)
+    path = tmp_path / "room_vision.yaml"
+    path.write_text(text)
+    assert main(["validate", str(path)]) == 2
+    err = capsys.readouterr().err
+    line, col = position_of(text, needle)
+    assert err.startswith(f"{path}:{line}:{col}: sensors."), err
+    assert f".{dotted}: no sensor named {needle!r}; the pipeline's sensors: " in err, err
