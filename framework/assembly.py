@@ -89,16 +89,16 @@ def assemble(
         return OccupancyGrid(geometry, g.prior, g.clamp[0], g.clamp[1])
 
     fusion_cls = registry.fusion.get(config.fusion.kind)  # type: ignore[attr-defined]
-    if config.fusion.wheel_scale is None:
-        fusion = fusion_cls(config.fusion, make_grid, models, drops)
-    else:
-        try:
+    try:
+        if config.fusion.wheel_scale is None:
+            fusion = fusion_cls(config.fusion, make_grid, models, drops)
+        else:
             fusion = WheelScaleFusion(config.fusion, make_grid, models, drops)
-        except ValueError as exc:
-            for s in sensors:
-                s.close()
-            raise AssemblyError(str(exc)) from exc
-    decision = registry.decisions.get(config.decision.kind).from_config(config.decision)  # type: ignore[attr-defined]
+        decision = registry.decisions.get(config.decision.kind).from_config(config.decision)  # type: ignore[attr-defined]
+    except Exception as exc:  # the sensors hold ports and threads: close them first
+        _close_all(sensors)
+        what = "" if isinstance(exc, ValueError) else f"fusion: {type(exc).__name__}: "
+        raise AssemblyError(f"{what}{exc}") from exc
     return Assembly(
         config, config_dir, world, vehicle, sensors, models, fusion, decision, drops, geometry
     )
@@ -132,8 +132,7 @@ def _build_sensors(
             sensor = registry.sensors.get(scfg.kind)(scfg, context)
             model = sensor.sensor_model()
         except Exception as exc:  # a bad file it reads (ConfigError) or a plugin's own bug
-            for s in [*sensors, *([] if sensor is None else [sensor])]:
-                s.close()
+            _close_all([*sensors, *([] if sensor is None else [sensor])])
             what = "" if isinstance(exc, ConfigError | OSError | ValueError) else (
                 f"{type(exc).__name__} in its plugin: ")  # fmt: skip
             raise AssemblyError(
@@ -143,3 +142,13 @@ def _build_sensors(
         if model is not None:
             models[sensor.name] = model
     return sensors, models
+
+
+def _close_all(sensors: list[LogicalSensor]) -> None:
+    """Close every sensor of an assembly that failed; a ``close`` that raises too does not
+    keep the others open nor hide the failure being reported."""
+    for sensor in sensors:
+        try:
+            sensor.close()
+        except Exception:  # noqa: BLE001, S110 - the assembly's own error is the one to report
+            pass

@@ -432,7 +432,7 @@ class Recorder:
         angles = np.asarray(angles_world, np.float64).reshape(-1)
         ranges = np.asarray(ranges_m, np.float64).reshape(-1)
         ok = np.asarray(valid, bool).reshape(-1)
-        drawn = np.isfinite(ranges)
+        drawn = np.isfinite(ranges) & np.isfinite(origins).all(axis=1) & np.isfinite(angles)
         ends = origins + ranges[:, None] * np.stack([np.cos(angles), np.sin(angles)], axis=-1)
         colors = np.where(ok, np.uint32(0xFF9600FF), np.uint32(0x9696965A))  # 0xRRGGBBAA
         strips = np.stack([origins, ends], axis=1)[drawn]

@@ -270,14 +270,18 @@ class Runner:
         self.counters.beams += step.beams
         self.counters.cell_updates += step.cell_updates
         if self.asm.config.recording.beams and self.rec.enabled and step.beams:
-            self._record_view(obs, step.origins_world, step.angles_world)
+            self._record_view(obs, step.origins_world, step.angles_world, step.fused)
 
-    def _record_view(self, obs: RangeObservation, origins: np.ndarray, angles: np.ndarray) -> None:
+    def _record_view(
+        self, obs: RangeObservation, origins: np.ndarray, angles: np.ndarray,
+        fused: np.ndarray | None,
+    ) -> None:  # fmt: skip
         """Beams, hits and the sensor-model window cells of one view, in bulk (no per-beam
-        Python with ``center_point``)."""
-        self.rec.log_sensor_view(obs.source, origins, angles, obs.ranges_m, obs.valid)
+        Python with ``center_point``): the windows of the beams the fusion used (``fused``,
+        else the view's ``valid``), so a beam it dropped is drawn dim and gets none."""
+        valid = np.asarray(obs.valid if fused is None else fused, dtype=bool)
+        self.rec.log_sensor_view(obs.source, origins, angles, obs.ranges_m, valid)
         model = self.asm.models.get(obs.source)
-        valid = np.asarray(obs.valid, dtype=bool)
         if model is None or not valid.any():
             return
         geo = self.asm.geometry

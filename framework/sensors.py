@@ -47,7 +47,10 @@ class SensorHealthConfig(BaseModel):
         "(a consumer without one is not watched for staleness).",
     )
     stale_after_periods: float = Field(
-        3.0, ge=1, description="Stale when its newest stamp is this many expected periods old."
+        3.0,
+        ge=1,
+        le=1e6,
+        description="Stale when its newest stamp is this many expected periods old.",
     )
     restore_after: int = Field(
         1,
@@ -56,7 +59,10 @@ class SensorHealthConfig(BaseModel):
         "ones before are left out of the fusion).",
     )
     poll_budget_s: float | None = Field(
-        None, gt=0, le=MAX_TIME_S, description="Time one poll may take, s; null: period_s."
+        None,
+        ge=MIN_PERIOD_S,
+        le=MAX_TIME_S,
+        description="Time one poll may take, s; null: period_s.",
     )
     max_failures: int = Field(
         3, ge=1, description="Disabled after this many raised polls/consumes in a row."

@@ -144,12 +144,13 @@ class FusionConfig(BaseModel):
 @dataclass
 class FusionStep:
     """What one sensor view did: beams fused, cell updates, and the world-frame beam geometry
-    (for recording)."""
+    and the mask of the beams fused (for recording; ``fused`` None: the view's ``valid``)."""
 
     beams: int
     cell_updates: int
     origins_world: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     angles_world: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    fused: np.ndarray | None = None
 
 
 GridFactory = Callable[[], OccupancyGrid]

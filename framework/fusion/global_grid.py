@@ -89,8 +89,13 @@ def update_with_view(
     at ``pose``; the beams :func:`usable_beams` leaves out are dropped and counted."""
     valid, ranges = usable_beams(obs, drops)
     origins, angles = register_view(obs, pose)
+    # finite in the sensor's frame but not in the world's: a registration that overflowed
+    bad = valid & ~(np.isfinite(origins).all(axis=1) & np.isfinite(angles))
+    if bad.any():
+        drops.add(obs.source, "invalid_geometry", int(bad.sum()))
+        valid = valid & ~bad
     if not valid.any():
-        return FusionStep(0, 0, origins, angles)
+        return FusionStep(0, 0, origins, angles, valid)
     win = view_windows(model, ranges[valid], config, obs.source)
     batch = BeamBatch(
         origins_m=origins[valid],
@@ -109,7 +114,7 @@ def update_with_view(
         threads=config.threads,
         merge=config.two_core_merge,
     )
-    return FusionStep(int(valid.sum()), updates, origins, angles)
+    return FusionStep(int(valid.sum()), updates, origins, angles, valid)
 
 
 class GlobalGridFusion(FusionStrategy):

@@ -229,7 +229,7 @@ class WheelScaleFusion(FusionStrategy):
             updates = 0
         p = poses[self.chosen]
         origins, angles = register_view(obs, Pose2D(float(p[0]), float(p[1]), float(p[2])))
-        return FusionStep(int(valid.sum()), updates, origins, angles)
+        return FusionStep(int(valid.sum()), updates, origins, angles, valid)
 
     def maps(self) -> dict[str, OccupancyGrid]:
         return {"global": self.grids[self.chosen]}

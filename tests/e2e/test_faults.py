@@ -34,9 +34,10 @@ from tests.line_vehicle import LineVehicle
 FAULTS = Literal[
     "none", "raise", "silent", "backwards", "duplicate", "future", "zero", "wrong_type",
     "bad_shape", "wrong_source", "float_stamp", "slow", "stuck", "hang", "text_ranges",
-    "raw_on_range", "text_raw", "nan_angle", "nan_origin", "init_raise",
+    "raw_on_range", "text_raw", "nan_angle", "nan_origin", "nan_range", "init_raise",
 ]  # fmt: skip
 RELEASE_HANG = threading.Event()  # a "hang" poll blocks until the test sets it
+CLOSED: list[str] = []  # the test_faulty sensors closed, in order
 
 
 class FaultyConfig(SensorConfig):
@@ -64,6 +65,9 @@ class FaultySensor(LogicalSensor):
 
     def sensor_model(self) -> Any:
         return self._model
+
+    def close(self) -> None:
+        CLOSED.append(self.name)
 
     def poll_cost_ns(self) -> int | None:
         return self._cost
@@ -102,11 +106,10 @@ class FaultySensor(LogicalSensor):
         if f == "text_raw":  # the raw reading's values as text, the view sound
             raw_text = RawReading(stamp_ns, self.name, np.array(["12", "x"]))
             return [(TOPIC_RAW, raw_text), (TOPIC_RANGE, self._view(stamp_ns))]
-        if f in ("nan_angle", "nan_origin"):  # one beam of two placed nowhere
-            origins = np.zeros((2, 2))
-            angles = np.zeros(2)
-            (angles if f == "nan_angle" else origins[1])[-1] = np.nan
-            view = RangeObservation(stamp_ns, self.name, origins, angles, np.ones(2),
+        if f in ("nan_angle", "nan_origin", "nan_range"):  # one beam of two placed nowhere
+            origins, angles, ranges = np.zeros((2, 2)), np.zeros(2), np.ones(2)
+            {"nan_angle": angles, "nan_origin": origins[1], "nan_range": ranges}[f][-1] = np.nan
+            view = RangeObservation(stamp_ns, self.name, origins, angles, ranges,
                                     np.ones(2, bool))  # fmt: skip
             return [*out, (TOPIC_RANGE, view)]
         stamp = {
@@ -139,7 +142,7 @@ sensors:
   - {{name: pose, kind: true_pose, period_s: 0.05}}
   - {{name: good, kind: test_faulty, period_s: 0.1, phase_s: 0.05, model: {model}}}
   - {{name: f, kind: test_faulty, period_s: 0.1, phase_s: 0.05, model: {model}, {fault}}}
-fusion: {{kind: global_grid}}
+fusion: {{kind: global_grid, rasterizer: {rasterizer}}}
 run: {{duration_s: 2.0, seed: {seed}, latency_s: {latency}}}
 """
 MODEL = "{kind: histogram, masses: [0.25, 0.5, 0.25]}"
@@ -153,9 +156,11 @@ def fault_plugins() -> Any:
 def make_runner(
     plugins: Any, tmp_path: Path, fault: str, *, seed: int = 0, latency: float = 0.0,
     policy: FaultPolicy | None = None, recorder: Recorder | None = None,
+    rasterizer: str = "center_point",
 ) -> Runner:  # fmt: skip
     path = tmp_path / "faults.yaml"
-    text = PIPELINE.format(model=MODEL, fault=fault, seed=seed, latency=latency)
+    text = PIPELINE.format(model=MODEL, fault=fault, seed=seed, latency=latency,
+                           rasterizer=rasterizer)  # fmt: skip
     path.write_text(textwrap.dedent(text))
     asm = assemble(load_pipeline(path, plugins.registry), plugins.registry, path)
     fused: list[RangeObservation] = []
@@ -246,16 +251,26 @@ def test_a_raw_reading_of_text_is_dropped_and_the_view_beside_it_fused(fault_plu
     assert sum(1 for e in s.events if "sensor 'f': invalid_observation rejected" in e) == 1
 
 
-@pytest.mark.parametrize("fault", ["nan_angle", "nan_origin"])
-def test_a_beam_placed_nowhere_is_dropped_and_the_rest_of_its_view_fused(
-    fault_plugins, tmp_path, fault
+@pytest.mark.parametrize(
+    "fault, reason",
+    [("nan_angle", "invalid_geometry"), ("nan_origin", "invalid_geometry"),
+     ("nan_range", "invalid_range")],
+)  # fmt: skip
+@pytest.mark.parametrize("rasterizer", ["center_point", "exhaustive"])
+def test_a_beam_placed_nowhere_is_dropped_and_the_rest_of_its_view_fused_and_recorded(
+    fault_plugins, tmp_path, fault, reason, rasterizer
 ):
-    # a beam whose angle or origin is NaN used to stop the run in BeamBatch's check
-    runner = make_runner(fault_plugins, tmp_path, f"fault: {fault}, p: 0.4, from_s: 0.3")
+    # a beam whose angle or origin is NaN used to stop the run in BeamBatch's check; the
+    # recording drew the windows of every beam the sensor called valid, fused or not
+    recorder = Recorder("t", path=tmp_path / "f.rrd")
+    runner = make_runner(fault_plugins, tmp_path, f"fault: {fault}, p: 0.4, from_s: 0.3",
+                         recorder=recorder, rasterizer=rasterizer)  # fmt: skip
     s = runner.run()
+    recorder.close()
+    assert recorder.write_error is None and (tmp_path / "f.rrd").stat().st_size > 0
     n = len(injected(runner))
     assert 0 < n < 17
-    assert runner.asm.drops.by_source().get("f") == {"invalid_geometry": n}
+    assert runner.asm.drops.by_source().get("f") == {reason: n}
     assert len(fused_from(runner, "f")) == 20  # every view, each without its bad beam
     # one beam a sound view, two (one bad) a faulty one
     assert s.accounting["rays"]["f"] == {"handed": 20 + n, "fused": 20, "dropped": n}
@@ -268,6 +283,14 @@ def test_a_sensor_whose_constructor_raises_is_named_in_the_assembly_error(fault_
         r"^sensors\.2 \('f', kind 'test_faulty'\): RuntimeError in its plugin: injected "
         "fault in the constructor$")):  # fmt: skip
         make_runner(fault_plugins, tmp_path, "fault: init_raise")
+
+
+def test_a_fusion_that_fails_to_build_closes_the_sensors_first(fault_plugins, tmp_path):
+    CLOSED.clear()
+    with pytest.raises(AssemblyError, match=r"occupied_max_range_m names \[.nope.\]"):
+        make_runner(fault_plugins, tmp_path, "fault: none",
+                    rasterizer="center_point, occupied_max_range_m: {nope: 1.0}")  # fmt: skip
+    assert CLOSED == ["good", "f"]
 
 
 def test_backwards_stamps_within_the_latency_window_are_reordered_not_dropped(

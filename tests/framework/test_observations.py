@@ -9,7 +9,12 @@ import numpy as np
 import pytest
 
 from framework.geometry import Pose2D
-from framework.observations import PoseObservation, make_pose, make_pose_observation
+from framework.observations import (
+    PoseObservation,
+    RangeObservation,
+    make_pose,
+    make_pose_observation,
+)
 
 
 def test_make_pose_is_pose2d() -> None:
@@ -44,3 +49,23 @@ def test_the_shortcut_sets_every_field_and_skips_nothing() -> None:
     for cls in (Pose2D, PoseObservation):
         assert not hasattr(cls, "__post_init__")
         assert cls.__init__.__code__.co_filename == "<string>"  # made by dataclasses
+
+
+def test_a_beam_whose_registration_overflows_is_dropped_not_fused():
+    # finite in the sensor's frame, infinite in the world's (1.7e308 rotated by 0.5 rad)
+    from framework.blackboard import DropCounter
+    from framework.fusion.base import FusionConfig
+    from framework.fusion.global_grid import update_with_view
+    from framework.grid import GridGeometry, OccupancyGrid
+    from framework.sensor_models import GaussianRangeModel
+
+    obs = RangeObservation(0, "s", np.array([[1.7e308, 1.7e308], [0.0, 0.0]]), np.zeros(2),
+                           np.ones(2), np.ones(2, bool))  # fmt: skip
+    drops = DropCounter()
+    grid = OccupancyGrid(GridGeometry(0.1, 41, 41, -2.05, -2.05))
+    with np.errstate(over="ignore"):
+        step = update_with_view(grid, GaussianRangeModel(0.05, 0.1), obs, Pose2D(0.0, 0.0, 0.5),
+                                FusionConfig(), drops)  # fmt: skip
+    assert step.beams == 1 and step.fused is not None and step.fused.tolist() == [False, True]
+    assert drops.by_source() == {"s": {"invalid_geometry": 1}}
+    assert step.cell_updates > 0
