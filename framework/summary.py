@@ -134,11 +134,7 @@ class RunSummary:
             lines.append(f"  {src:<16} " + ", ".join(f"{t} {n}" for t, n in sorted(topics.items())))
         lines.append(f"beams fused      {self.beams}")
         lines.append(f"cell updates     {self.cell_updates}")
-        by_reason = self.drops.get("by_reason", {})
-        lines.append(
-            "drops            "
-            + (", ".join(f"{r} {n}" for r, n in sorted(by_reason.items())) or "none")
-        )
+        lines.extend(_format_drops(self.drops))
         lines.extend(_format_accounting(self.accounting, self.health))
         lines.append(
             f"wall time        {self.wall_s:.3f} s (+ {self.startup_s:.3f} s kernel start-up)"
@@ -178,6 +174,18 @@ def _sensor_counters(runner: Runner) -> dict[str, dict[str, int]]:
         if c:
             out[s.name] = c
     return out
+
+
+def _format_drops(drops: dict[str, Any]) -> list[str]:
+    """``drops`` a line per source that dropped anything, its reasons with their counts."""
+    by_source = drops.get("by_source", {})
+    if not by_source:
+        return ["drops            none"]
+    return [
+        f"{'drops' if i == 0 else '':<16} {src}: "
+        + ", ".join(f"{r} {n}" for r, n in sorted(reasons.items()))
+        for i, (src, reasons) in enumerate(sorted(by_source.items()))
+    ]
 
 
 def _format_accounting(acc: dict[str, Any], health: dict[str, Any]) -> list[str]:

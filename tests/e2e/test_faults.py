@@ -247,6 +247,8 @@ def test_a_raw_reading_of_text_is_dropped_and_the_view_beside_it_fused(fault_plu
     assert runner.asm.drops.by_source().get("f") == {"invalid_observation": n}
     assert len(fused_from(runner, "f")) == 20
     assert s.accounting["observations"]["f"]["dropped"] == n
+    # the printed summary names the sensor that dropped (it summed every source's reasons)
+    assert f"\ndrops            f: invalid_observation {n}\n" in s.format()
     assert s.accounting["balanced"]
     assert sum(1 for e in s.events if "sensor 'f': invalid_observation rejected" in e) == 1
 
