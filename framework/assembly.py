@@ -94,11 +94,15 @@ def assemble(
             fusion = fusion_cls(config.fusion, make_grid, models, drops)
         else:
             fusion = WheelScaleFusion(config.fusion, make_grid, models, drops)
-        decision = registry.decisions.get(config.decision.kind).from_config(config.decision)  # type: ignore[attr-defined]
     except Exception as exc:  # the sensors hold ports and threads: close them first
         _close_all(sensors)
         what = "" if isinstance(exc, ValueError) else f"fusion: {type(exc).__name__}: "
         raise AssemblyError(f"{what}{exc}") from exc
+    try:
+        decision = registry.decisions.get(config.decision.kind).from_config(config.decision)  # type: ignore[attr-defined]
+    except Exception as exc:
+        _close_all(sensors)
+        raise AssemblyError(f"decision: {type(exc).__name__}: {exc}") from exc
     return Assembly(
         config, config_dir, world, vehicle, sensors, models, fusion, decision, drops, geometry
     )

@@ -433,6 +433,9 @@ class Recorder:
         ranges = np.asarray(ranges_m, np.float64).reshape(-1)
         ok = np.asarray(valid, bool).reshape(-1)
         drawn = np.isfinite(ranges) & np.isfinite(origins).all(axis=1) & np.isfinite(angles)
+        # the beams not drawn at the origin, so that no inf or NaN enters the arithmetic
+        origins = np.where(drawn[:, None], origins, 0.0)
+        angles, ranges = np.where(drawn, angles, 0.0), np.where(drawn, ranges, 0.0)
         ends = origins + ranges[:, None] * np.stack([np.cos(angles), np.sin(angles)], axis=-1)
         colors = np.where(ok, np.uint32(0xFF9600FF), np.uint32(0x9696965A))  # 0xRRGGBBAA
         strips = np.stack([origins, ends], axis=1)[drawn]

@@ -18,10 +18,10 @@ import numpy as np
 from framework.accounting import AccountingError, Ledger
 from framework.assembly import Assembly
 from framework.beam_update import warm_up
-from framework.blackboard import Blackboard, DropReason
+from framework.blackboard import Blackboard, DropCounter, DropReason
 from framework.boundary import Boundary
 from framework.clock import SimulatedClock, WallClock
-from framework.fusion.global_grid import view_windows
+from framework.fusion.global_grid import usable_beams, view_windows
 from framework.geometry import Pose2D
 from framework.grid import OccupancyGrid
 from framework.health import MOVING_SPEED_M_S, FaultPolicy, HealthMonitor
@@ -279,7 +279,9 @@ class Runner:
         """Beams, hits and the sensor-model window cells of one view, in bulk (no per-beam
         Python with ``center_point``): the windows of the beams the fusion used (``fused``,
         else the view's ``valid``), so a beam it dropped is drawn dim and gets none."""
-        valid = np.asarray(obs.valid if fused is None else fused, dtype=bool)
+        if fused is None:  # a strategy that does not say: the beams usable_beams keeps
+            fused, _ = usable_beams(obs, DropCounter())  # counted by the strategy, not here
+        valid = np.asarray(fused, dtype=bool)
         self.rec.log_sensor_view(obs.source, origins, angles, obs.ranges_m, valid)
         model = self.asm.models.get(obs.source)
         if model is None or not valid.any():

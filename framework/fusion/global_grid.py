@@ -21,19 +21,27 @@ class GlobalGridConfig(FusionConfig):
     kind: Literal["global_grid"] = Field(description="One shared global map (fig. 3.8).")
 
 
+MAX_BEAM_OFFSET_M = 1e6
+"""Farthest a beam's origin may lie from the vehicle's reference point, m (vehicle frame):
+any farther is a sensor's bug, and near 1e308 its registration would overflow to inf."""
+
+
 def register_view(obs: RangeObservation, pose: Pose2D) -> tuple[np.ndarray, np.ndarray]:
-    """Beam origins (m) and headings (rad) of a sensor view in the world frame."""
-    origins = pose.transform_points(obs.origins_m)
-    angles = np.asarray(obs.angles_rad, dtype=np.float64) + pose.theta
+    """Beam origins (m) and headings (rad) of a sensor view in the world frame. A beam
+    :func:`usable_beams` drops may register to inf or NaN: quietly, as it is never used."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        origins = pose.transform_points(obs.origins_m)
+        angles = np.asarray(obs.angles_rad, dtype=np.float64) + pose.theta
     return origins, angles
 
 
 def usable_beams(obs: RangeObservation, drops: DropCounter) -> tuple[np.ndarray, np.ndarray]:
     """``(valid, ranges_m)`` of a view: the beams to fuse, and the ranges as float64. Beams
-    without a return, ranges that are NaN, infinite or negative, and beams whose origin or
-    angle is not finite (a sensor's bug must neither reach the grid nor stop the run) are
-    left out and counted in ``drops`` (``no_return``, ``invalid_range``,
-    ``invalid_geometry``, in that order of precedence)."""
+    without a return, ranges that are NaN, infinite or negative, and beams whose angle is
+    not finite or whose origin is not within ``MAX_BEAM_OFFSET_M`` of the vehicle (a
+    sensor's bug must neither reach the grid nor stop the run) are left out and counted in
+    ``drops`` (``no_return``, ``invalid_range``, ``invalid_geometry``, in that order of
+    precedence)."""
     valid = np.asarray(obs.valid, dtype=bool)
     if not valid.all():
         drops.add(obs.source, "no_return", int((~valid).sum()))
@@ -42,8 +50,9 @@ def usable_beams(obs: RangeObservation, drops: DropCounter) -> tuple[np.ndarray,
     if bad.any():
         drops.add(obs.source, "invalid_range", int(bad.sum()))
         valid = valid & ~bad
-    placed = np.isfinite(np.asarray(obs.angles_rad, dtype=np.float64)) & np.isfinite(
-        np.asarray(obs.origins_m, dtype=np.float64)
+    offsets = np.asarray(obs.origins_m, dtype=np.float64)
+    placed = np.isfinite(np.asarray(obs.angles_rad, dtype=np.float64)) & (
+        np.abs(offsets) <= MAX_BEAM_OFFSET_M  # False for NaN too
     ).all(axis=1)
     bad = valid & ~placed
     if bad.any():
@@ -89,11 +98,6 @@ def update_with_view(
     at ``pose``; the beams :func:`usable_beams` leaves out are dropped and counted."""
     valid, ranges = usable_beams(obs, drops)
     origins, angles = register_view(obs, pose)
-    # finite in the sensor's frame but not in the world's: a registration that overflowed
-    bad = valid & ~(np.isfinite(origins).all(axis=1) & np.isfinite(angles))
-    if bad.any():
-        drops.add(obs.source, "invalid_geometry", int(bad.sum()))
-        valid = valid & ~bad
     if not valid.any():
         return FusionStep(0, 0, origins, angles, valid)
     win = view_windows(model, ranges[valid], config, obs.source)

@@ -6,6 +6,7 @@ tests/conftest.py)."""
 
 from __future__ import annotations
 
+import dataclasses
 import textwrap
 import threading
 from pathlib import Path
@@ -494,3 +495,20 @@ def test_a_hook_that_raises_is_reported_with_its_name_and_traceback_and_the_rest
     assert "Traceback" in failure.traceback and "gridfuse_register_sensors" in failure.traceback
     assert "test_faulty" not in plugins.registry.sensors  # all of its kinds, or none
     assert "ir_pentax" in plugins.registry.sensors and "true_pose" in plugins.registry.sensors
+
+
+@pytest.mark.parametrize("fault", ["nan_range", "nan_origin", "nan_angle"])
+def test_a_strategy_that_does_not_say_which_beams_it_fused_is_still_recorded(
+    fault_plugins, tmp_path, fault
+):
+    # FusionStep.fused None (a strategy written before it): the recording falls back to the
+    # beams usable_beams keeps, not the sensor's valid mask
+    recorder = Recorder("t", path=tmp_path / "f.rrd")
+    runner = make_runner(fault_plugins, tmp_path, f"fault: {fault}, p: 0.4, from_s: 0.3",
+                         recorder=recorder, rasterizer="exhaustive")  # fmt: skip
+    inner = runner.asm.fusion.integrate
+    runner.asm.fusion.integrate = lambda o, p: dataclasses.replace(inner(o, p), fused=None)  # type: ignore[method-assign]
+    s = runner.run()
+    recorder.close()
+    assert recorder.write_error is None and s.accounting["balanced"]
+    assert len(fused_from(runner, "f")) == 20  # the spy is inside: every view reached it

@@ -52,7 +52,8 @@ def test_the_shortcut_sets_every_field_and_skips_nothing() -> None:
 
 
 def test_a_beam_whose_registration_overflows_is_dropped_not_fused():
-    # finite in the sensor's frame, infinite in the world's (1.7e308 rotated by 0.5 rad)
+    # finite in the sensor's frame, infinite in the world's (1.7e308 rotated by 0.5 rad): an
+    # origin farther than MAX_BEAM_OFFSET_M from the vehicle is dropped before registration
     from framework.blackboard import DropCounter
     from framework.fusion.base import FusionConfig
     from framework.fusion.global_grid import update_with_view
@@ -63,9 +64,8 @@ def test_a_beam_whose_registration_overflows_is_dropped_not_fused():
                            np.ones(2), np.ones(2, bool))  # fmt: skip
     drops = DropCounter()
     grid = OccupancyGrid(GridGeometry(0.1, 41, 41, -2.05, -2.05))
-    with np.errstate(over="ignore"):
-        step = update_with_view(grid, GaussianRangeModel(0.05, 0.1), obs, Pose2D(0.0, 0.0, 0.5),
-                                FusionConfig(), drops)  # fmt: skip
+    step = update_with_view(grid, GaussianRangeModel(0.05, 0.1), obs, Pose2D(0.0, 0.0, 0.5),
+                            FusionConfig(), drops)  # fmt: skip
     assert step.beams == 1 and step.fused is not None and step.fused.tolist() == [False, True]
     assert drops.by_source() == {"s": {"invalid_geometry": 1}}
     assert step.cell_updates > 0

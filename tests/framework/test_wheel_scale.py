@@ -335,3 +335,26 @@ def test_the_map_pose_carries_the_published_track_on_between_views():
     assert math.isclose(math.hypot(got.x - 3.0, got.y - 3.0), 0.2 * f, rel_tol=1e-12)
     assert math.isclose(math.atan2(got.y - 3.0, got.x - 3.0), 0.5, rel_tol=1e-12)
     assert math.isclose(got.theta, 0.5 + 0.1 * f, rel_tol=1e-12)
+
+
+def test_a_beam_far_off_the_vehicle_is_dropped_under_every_candidate_scale():
+    # its registration under the candidates overflowed and BeamBatch stopped the run
+    from framework.blackboard import DropCounter
+    from framework.fusion.global_grid import GlobalGridConfig
+    from framework.fusion.wheel_scale import WheelScaleFusion
+    from framework.grid import GridGeometry, OccupancyGrid
+    from framework.observations import RangeObservation
+    from framework.sensor_models import GaussianRangeModel
+
+    drops = DropCounter()
+    fusion = WheelScaleFusion(
+        GlobalGridConfig(kind="global_grid", wheel_scale={}),
+        lambda: OccupancyGrid(GridGeometry(0.1, 41, 41, -2.05, -2.05)),
+        {"s": GaussianRangeModel(0.05, 0.1)}, drops,
+    )  # fmt: skip
+    origins = np.array([[1.7e308, 1.7e308], [0.0, 0.0]])
+    for t in range(2):
+        obs = RangeObservation(t * 10**8, "s", origins, np.zeros(2), np.ones(2), np.ones(2, bool))
+        step = fusion.integrate(obs, Pose2D(0.01 * t, 0.0, 0.5))
+        assert step.beams == 1 and step.fused is not None and step.fused.tolist() == [False, True]
+    assert drops.by_source() == {"s": {"invalid_geometry": 2}}
