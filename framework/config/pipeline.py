@@ -175,10 +175,31 @@ def _default_decision(registry: Registry) -> Any:
     return lambda: registry.decisions.get("map").Config(kind="map")
 
 
+def times_past_the_end(config: PipelineBase) -> list[tuple[tuple[str | int, ...], str]]:
+    """``(loc, message)`` for every time that would never take effect: a snapshot after
+    ``run.duration_s`` (one at the end is taken as the run closes), the first sample of a
+    sampled sensor at or after it (the run covers ``[0, duration)``)."""
+    end = config.run.duration_s
+    out: list[tuple[tuple[str | int, ...], str]] = []
+    profile = config.report.radial_profile
+    for i, snap in enumerate(profile.snapshots if profile is not None else []):
+        if snap.at_s > end:
+            out.append((("report", "radial_profile", "snapshots", i, "at_s"),
+                        f"{snap.at_s:g} s is after the run's end ({end:g} s): the snapshot "
+                        "would never be taken"))  # fmt: skip
+    for i, sensor in enumerate(getattr(config, "sensors", [])):
+        if sensor.period_s is not None and sensor.phase_s >= end:
+            out.append((("sensors", i, "phase_s"),
+                        f"{sensor.phase_s:g} s is not before the run's end ({end:g} s): "
+                        f"sensor {sensor.name!r} would never be polled"))  # fmt: skip
+    return out
+
+
 def load_pipeline(path: str | Path, registry: Registry) -> PipelineBase:
     """Read and validate a pipeline file; raises ``ConfigError`` with FILE:LINE:COL issues,
     among them every field that names a sensor the pipeline does not have
-    (:mod:`framework.config.references`)."""
+    (:mod:`framework.config.references`) and every time past the run's end
+    (:func:`times_past_the_end`)."""
     from framework.config.errors import ConfigError, ConfigIssue
     from framework.config.loader import validate
     from framework.config.references import unknown_references
@@ -188,7 +209,7 @@ def load_pipeline(path: str | Path, registry: Registry) -> PipelineBase:
     config = validate(pipeline_model(registry), doc)
     names = [s.name for s in getattr(config, "sensors", [])]
     issues = []
-    for loc, message in unknown_references(config, names):
+    for loc, message in [*unknown_references(config, names), *times_past_the_end(config)]:
         where = doc.locate(loc)
         dotted = ".".join(str(part) for part in where.path)
         issues.append(ConfigIssue(str(doc.path), where.line, where.column, dotted, message))

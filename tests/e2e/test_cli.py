@@ -85,6 +85,21 @@ CASES = {
         "run.duration_s",
         "less than or equal to 1000000000",
     ),
+    # a time the run never reaches was ignored without a word
+    "snapshot after the end": (
+        "at_s: 7.2",
+        "at_s: 72.0",
+        "72.0",
+        "report.radial_profile.snapshots.1.at_s",
+        "after the run's end (7.2 s): the snapshot would never be taken",
+    ),
+    "first sample after the end": (
+        "period_s: 0.01             # 72",
+        "period_s: 0.01\n    phase_s: 8.0             # 72",
+        "8.0",
+        "sensors.1.phase_s",
+        "sensor 'ir' would never be polled",
+    ),
     "python tag": (
         "seed: 0",
         "seed: !!python/object/apply:os.system ['true']",
