@@ -30,6 +30,8 @@ def variant(tmp_path: Path, name: str, **edits: str) -> Path:
     """The cylinder pipeline named ``name``, two turns long, with ``old=new`` line edits."""
     text = CYLINDER.replace("name: cylinder\n", f"name: {name}\n", 1)
     text = text.replace("duration_s: 7.2 ", "duration_s: 1.44", 1)
+    # its 10-turn snapshot lies past this run's end: a config error
+    text = text.replace('      - {label: "10 turns", at_s: 7.2}\n', "", 1)
     for old, new in edits.items():
         assert old in text, old
         text = text.replace(old, new, 1)
