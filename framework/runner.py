@@ -278,7 +278,8 @@ class Runner:
     ) -> None:  # fmt: skip
         """Beams, hits and the sensor-model window cells of one view, in bulk (no per-beam
         Python with ``center_point``): the windows of the beams the fusion used (``fused``,
-        else the view's ``valid``), so a beam it dropped is drawn dim and gets none."""
+        else those :func:`usable_beams` keeps), so a beam it dropped is drawn dim and gets
+        none."""
         if fused is None:  # a strategy that does not say: the beams usable_beams keeps
             fused, _ = usable_beams(obs, DropCounter())  # counted by the strategy, not here
         valid = np.asarray(fused, dtype=bool)

@@ -9,7 +9,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, create_model, model_validator
 
-from framework.observations import MAX_TIME_S
+from framework.observations import MAX_TIME_S, seconds_to_ns
 from framework.registry import Registry
 
 STRICT = ConfigDict(extra="forbid", allow_inf_nan=False)
@@ -180,15 +180,16 @@ def times_past_the_end(config: PipelineBase) -> list[tuple[tuple[str | int, ...]
     ``run.duration_s`` (one at the end is taken as the run closes), the first sample of a
     sampled sensor at or after it (the run covers ``[0, duration)``)."""
     end = config.run.duration_s
+    end_ns = seconds_to_ns(end)  # compared in the runner's own integer ns
     out: list[tuple[tuple[str | int, ...], str]] = []
     profile = config.report.radial_profile
     for i, snap in enumerate(profile.snapshots if profile is not None else []):
-        if snap.at_s > end:
+        if seconds_to_ns(snap.at_s) > end_ns:
             out.append((("report", "radial_profile", "snapshots", i, "at_s"),
                         f"{snap.at_s:g} s is after the run's end ({end:g} s): the snapshot "
                         "would never be taken"))  # fmt: skip
     for i, sensor in enumerate(getattr(config, "sensors", [])):
-        if sensor.period_s is not None and sensor.phase_s >= end:
+        if sensor.period_s is not None and seconds_to_ns(sensor.phase_s) >= end_ns:
             out.append((("sensors", i, "phase_s"),
                         f"{sensor.phase_s:g} s is not before the run's end ({end:g} s): "
                         f"sensor {sensor.name!r} would never be polled"))  # fmt: skip

@@ -240,3 +240,16 @@ def test_a_field_naming_a_sensor_the_pipeline_lacks_is_a_located_error(
     line, col = position_of(text, needle)
     assert err.startswith(f"{path}:{line}:{col}: sensors."), err
     assert f".{dotted}: no sensor named {needle!r}; the pipeline's sensors: " in err, err
+
+
+def test_times_past_the_end_are_judged_in_the_runners_nanoseconds():
+    # a phase a tenth of a ns before the end rounds onto it (never polled); a snapshot a
+    # tenth of a ns after it rounds onto it too (taken as the run closes)
+    from types import SimpleNamespace as NS
+
+    from framework.config.pipeline import times_past_the_end
+
+    profile = NS(snapshots=[NS(at_s=0.3000000001)])
+    cfg = NS(run=NS(duration_s=0.3), report=NS(radial_profile=profile),
+             sensors=[NS(name="s", period_s=0.1, phase_s=0.2999999999)])  # fmt: skip
+    assert [loc for loc, _ in times_past_the_end(cfg)] == [("sensors", 0, "phase_s")]  # type: ignore[arg-type]
