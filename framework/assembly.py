@@ -95,14 +95,12 @@ def assemble(
         else:
             fusion = WheelScaleFusion(config.fusion, make_grid, models, drops)
     except Exception as exc:  # the sensors hold ports and threads: close them first
-        _close_all(sensors)
         what = "" if isinstance(exc, ValueError) else f"fusion: {type(exc).__name__}: "
-        raise AssemblyError(f"{what}{exc}") from exc
+        raise _abandon(sensors, f"{what}{exc}") from exc
     try:
         decision = registry.decisions.get(config.decision.kind).from_config(config.decision)  # type: ignore[attr-defined]
     except Exception as exc:
-        _close_all(sensors)
-        raise AssemblyError(f"decision: {type(exc).__name__}: {exc}") from exc
+        raise _abandon(sensors, f"decision: {type(exc).__name__}: {exc}") from exc
     return Assembly(
         config, config_dir, world, vehicle, sensors, models, fusion, decision, drops, geometry
     )
@@ -136,11 +134,11 @@ def _build_sensors(
             sensor = registry.sensors.get(scfg.kind)(scfg, context)
             model = sensor.sensor_model()
         except Exception as exc:  # a bad file it reads (ConfigError) or a plugin's own bug
-            _close_all([*sensors, *([] if sensor is None else [sensor])])
             what = "" if isinstance(exc, ConfigError | OSError | ValueError) else (
                 f"{type(exc).__name__} in its plugin: ")  # fmt: skip
-            raise AssemblyError(
-                f"sensors.{i} ({scfg.name!r}, kind {scfg.kind!r}): {what}{exc}"
+            built = [*sensors, *([] if sensor is None else [sensor])]
+            raise _abandon(
+                built, f"sensors.{i} ({scfg.name!r}, kind {scfg.kind!r}): {what}{exc}"
             ) from exc
         sensors.append(sensor)
         if model is not None:
@@ -148,11 +146,16 @@ def _build_sensors(
     return sensors, models
 
 
-def _close_all(sensors: list[LogicalSensor]) -> None:
-    """Close every sensor of an assembly that failed; a ``close`` that raises too does not
-    keep the others open nor hide the failure being reported."""
+def _abandon(sensors: list[LogicalSensor], message: str) -> AssemblyError:
+    """The error to raise for an assembly that failed with ``message``, once every sensor
+    built so far is closed (they hold ports and threads). A ``close`` that raises too
+    neither keeps the others open nor replaces the failure: it is added to the message."""
+    failed = []
     for sensor in sensors:
         try:
             sensor.close()
-        except Exception:  # noqa: BLE001, S110 - the assembly's own error is the one to report
-            pass
+        except Exception as exc:  # noqa: BLE001 - reported with the assembly's own error
+            failed.append(f"{sensor.name}: {type(exc).__name__}: {exc}")
+    if failed:
+        message += f" (closing the sensors failed too: {'; '.join(failed)})"
+    return AssemblyError(message)

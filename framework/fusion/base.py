@@ -144,7 +144,8 @@ class FusionConfig(BaseModel):
 @dataclass
 class FusionStep:
     """What one sensor view did: beams fused, cell updates, and the world-frame beam geometry
-    and the mask of the beams fused (for recording; ``fused`` None: the view's ``valid``)."""
+    and the mask of the beams fused (for recording; ``fused`` None: the runner takes the
+    beams :func:`framework.fusion.global_grid.usable_beams` keeps)."""
 
     beams: int
     cell_updates: int

@@ -36,6 +36,7 @@ FAULTS = Literal[
     "none", "raise", "silent", "backwards", "duplicate", "future", "zero", "wrong_type",
     "bad_shape", "wrong_source", "float_stamp", "slow", "stuck", "hang", "text_ranges",
     "raw_on_range", "text_raw", "nan_angle", "nan_origin", "nan_range", "init_raise",
+    "close_raise",
 ]  # fmt: skip
 RELEASE_HANG = threading.Event()  # a "hang" poll blocks until the test sets it
 CLOSED: list[str] = []  # the test_faulty sensors closed, in order
@@ -69,6 +70,8 @@ class FaultySensor(LogicalSensor):
 
     def close(self) -> None:
         CLOSED.append(self.name)
+        if self.config.fault == "close_raise":
+            raise OSError("injected fault in close")
 
     def poll_cost_ns(self) -> int | None:
         return self._cost
@@ -288,12 +291,16 @@ def test_a_sensor_whose_constructor_raises_is_named_in_the_assembly_error(fault_
         make_runner(fault_plugins, tmp_path, "fault: init_raise")
 
 
-def test_a_fusion_that_fails_to_build_closes_the_sensors_first(fault_plugins, tmp_path):
+@pytest.mark.parametrize("fault", ["none", "close_raise"])
+def test_a_fusion_that_fails_to_build_closes_the_sensors_first(fault_plugins, tmp_path, fault):
     CLOSED.clear()
-    with pytest.raises(AssemblyError, match=r"occupied_max_range_m names \[.nope.\]"):
-        make_runner(fault_plugins, tmp_path, "fault: none",
+    with pytest.raises(AssemblyError, match=r"occupied_max_range_m names \[.nope.\]") as err:
+        make_runner(fault_plugins, tmp_path, f"fault: {fault}",
                     rasterizer="center_point, occupied_max_range_m: {nope: 1.0}")  # fmt: skip
     assert CLOSED == ["good", "f"]
+    # a close that raises too is reported beside the failure, not instead of it
+    failed_close = "(closing the sensors failed too: f: OSError: injected fault in close)"
+    assert str(err.value).endswith(failed_close) == (fault == "close_raise")
 
 
 def test_backwards_stamps_within_the_latency_window_are_reordered_not_dropped(
